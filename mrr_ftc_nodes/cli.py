@@ -1,0 +1,186 @@
+"""The ``mrr`` command: what ``ros2 run``/``ros2 launch`` would give on a full install, plus
+the offline tools.
+
+    mrr scenario FILE.yaml --out DIR     run a scenario offline (no ROS), write results
+    mrr calibrate FILE.yaml --out FILE   detector thresholds from fault-free variants
+    mrr demo                             the main job (see README)
+
+User errors (bad files, bad values) print one line naming the field and exit with status 2;
+no traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import yaml
+
+from mrr_ftc_nodes.core.params import ConfigError
+
+
+def _package_share() -> Path:
+    """share/mrr_ftc of the installed package, or the source tree when run from it."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory("mrr_ftc"))
+    except (ImportError, LookupError, OSError, ValueError):
+        return Path(__file__).resolve().parent.parent
+
+
+def resolve_config(path: str) -> Path:
+    """A path as given, else relative to the package's config/ (``scenarios/paper_sec5.yaml``
+    or just ``paper_sec5``)."""
+    p = Path(path)
+    if p.exists():
+        return p
+    share = _package_share() / "config"
+    for candidate in (share / path, share / "scenarios" / path,
+                      share / "scenarios" / f"{path}.yaml"):
+        if candidate.exists():
+            return candidate
+    raise ConfigError(f"{path}: no such file (also looked in {share}/scenarios)")
+
+
+def apply_overrides(raw: dict, assignments: list[str]) -> dict:
+    """``--set a.b=1`` and ``--set modules.*.detector.threshold=0.02`` on a scenario mapping."""
+    for item in assignments:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set {item}: expected KEY=VALUE")
+        value = yaml.safe_load(text)
+        parts = key.split(".")
+        targets = [raw]
+        for part in parts[:-1]:
+            nxt = []
+            for t in targets:
+                if isinstance(t, list):
+                    if part == "*":
+                        nxt.extend(t)
+                    elif part.isdigit() and int(part) < len(t):
+                        nxt.append(t[int(part)])
+                    else:
+                        raise ConfigError(f"--set {key}: no list item {part!r}")
+                elif isinstance(t, dict):
+                    nxt.append(t.setdefault(part, {}))
+                else:
+                    raise ConfigError(f"--set {key}: {part!r} is not a mapping")
+            targets = nxt
+        for t in targets:
+            if not isinstance(t, dict):
+                raise ConfigError(f"--set {key}: cannot set a field of a {type(t).__name__}")
+            t[parts[-1]] = value
+    return raw
+
+
+def _load_scenario_raw(path: str, overrides: list[str]) -> dict:
+    from mrr_sim_bridge import scenario
+
+    return apply_overrides(scenario.load_raw(resolve_config(path)), overrides)
+
+
+def print_summary(metrics: dict, names, out=sys.stdout) -> None:
+    """One line per module: tracking, residual margin, detections, K_tau estimate."""
+    print(f"{'module':8} {'max|e| mrad':>11} {'last10s':>8} {'margin':>7} "
+          f"{'latency ms':>11} {'false':>5} {'K_hat':>6}", file=out)
+    for name in names:
+        m = metrics[name]
+        lat = ",".join("miss" if v is None else f"{1e3 * v:.0f}"
+                       for v in m["detection_latency_s"]) or "-"
+        margin = m["residual_margin"]
+        print(f"{name:8} {1e3 * m['max_abs_tracking_error_rad']:11.3f} "
+              f"{1e3 * m['max_abs_tracking_error_last_10s_rad']:8.3f} "
+              f"{margin if margin is not None else float('nan'):7.2f} {lat:>11} "
+              f"{m['false_alarms']:5d} {m['actuator_effectiveness_estimate_final']:6.3f}",
+              file=out)
+
+
+def cmd_scenario(args) -> int:
+    from mrr_sim_bridge import runner, scenario
+
+    scen = scenario.from_dict(_load_scenario_raw(args.file, args.set))
+    result = runner.run(scen, Path(args.out), progress=not args.quiet, plots=not args.no_plots,
+                        csv_rate=args.csv_rate)
+    print(f"{scen.name}: {scen.duration:g} s at {scen.control_rate:g} Hz simulated in "
+          f"{result.metrics['wall_time_s']:.1f} s")
+    print_summary(result.metrics, scen.names)
+    for p in result.paths:
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    from mrr_sim_bridge import calibration
+
+    raw = _load_scenario_raw(args.file, args.set)
+    record = calibration.calibrate(raw, margin=args.margin, seeds=args.seeds,
+                                   payloads=tuple(args.payload), workers=args.workers)
+    calibration.write(record, Path(args.out))
+    for name, thr in record["thresholds"].items():
+        worst = max(record["max_fault_free_residual_rad_s"][name].items(), key=lambda kv: kv[1])
+        print(f"{name}: threshold {thr:.6g} rad/s (max fault-free |e| {worst[1]:.6g} in "
+              f"variant {worst[0]})")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    out = Path(args.out)
+    ns = argparse.Namespace(file="paper_sec5", out=str(out), set=[], quiet=False,
+                            no_plots=False, csv_rate=200.0)
+    return cmd_scenario(ns)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mrr", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def scenario_args(p):
+        p.add_argument("file", help="scenario YAML (path, or a name under config/scenarios)")
+        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a scenario field, e.g. control_rate=500 or "
+                            "modules.*.detector.threshold=0.02 (repeatable)")
+
+    p = sub.add_parser("scenario", help="run a scenario offline (no ROS)")
+    scenario_args(p)
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--csv-rate", type=float, default=200.0,
+                   help="sample rate of timeseries.csv in Hz (0 = every control step)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_scenario)
+
+    p = sub.add_parser("calibrate", help="detector thresholds from fault-free variants")
+    scenario_args(p)
+    p.add_argument("--out", required=True, help="thresholds YAML to write")
+    p.add_argument("--margin", type=float, default=1.5,
+                   help="threshold = margin x max fault-free |e| (default 1.5)")
+    p.add_argument("--seeds", type=int, default=2, help="noisy variants (default 2)")
+    p.add_argument("--payload", type=float, action="append", default=None,
+                   help="payload variant in kg (repeatable; default 1 and 2)")
+    p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("demo", help="the main job: Section V run, results in results/demo")
+    p.add_argument("--out", default="results/demo", help="output folder")
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "payload", ()) is None:
+        args.payload = [1.0, 2.0]
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        print(f"mrr: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

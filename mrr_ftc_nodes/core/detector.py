@@ -1,0 +1,74 @@
+"""Residual threshold test and fault-flag policy (Section IV).
+
+A fault is declared when ``|e| > threshold`` for ``confirm_samples`` consecutive samples
+(1 = the paper's test). Flag policy, stated because the paper leaves it open:
+
+The test is armed ``arm_delay`` after the first sample (the observer starts from the measured
+velocity and needs a few 1/K_1 to settle; the controller's estimates start at nominal values).
+
+* ``latch = True`` (default): once raised, the flag stays raised until :meth:`reset` (a
+  maintenance acknowledgement). The adaptive controller keeps the joint tracking, so a
+  self-clearing flag would hide a degraded actuator.
+* ``latch = False``: the flag clears after the residual stayed at or below the threshold for
+  ``clear_after`` seconds.
+
+``detections`` keeps the time of every rising edge; ``first_detection`` the first one.
+"""
+from __future__ import annotations
+
+import math
+
+from mrr_ftc_nodes.core.params import DetectorConfig
+
+
+class FaultDetector:
+    """Threshold detector with a latch/clear policy, one per module."""
+
+    def __init__(self, config: DetectorConfig):
+        self.config = config
+        self.threshold = config.threshold
+        self.fault = False
+        self.detections: list[float] = []
+        self._above = 0
+        self._below_since: float | None = None
+        self._armed_at: float | None = None
+        self._last_t = -math.inf
+
+    @property
+    def armed(self) -> bool:
+        return self._armed_at is not None and self._last_t >= self._armed_at
+
+    def reset(self) -> None:
+        """Acknowledge: clear the flag (it rises again if the residual is still high)."""
+        self.fault = False
+        self._above = 0
+        self._below_since = None
+
+    @property
+    def first_detection(self) -> float | None:
+        return self.detections[0] if self.detections else None
+
+    def update(self, t: float, residual: float) -> bool:
+        """Feed one residual sample; return True on a rising edge of the flag."""
+        cfg = self.config
+        if self._armed_at is None:
+            self._armed_at = t + cfg.arm_delay
+        self._last_t = t
+        if t < self._armed_at:
+            return False
+        if abs(residual) > self.threshold:
+            self._above += 1
+            self._below_since = None
+            if not self.fault and self._above >= cfg.confirm_samples:
+                self.fault = True
+                self.detections.append(t)
+                return True
+            return False
+        self._above = 0
+        if self.fault and not cfg.latch:
+            if self._below_since is None:
+                self._below_since = t
+            if t - self._below_since >= cfg.clear_after:
+                self.fault = False
+                self._below_since = None
+        return False

@@ -1,0 +1,118 @@
+r"""Local estimate of the actuator effectiveness :math:`\hat K_\tau` ("health", Section V).
+
+The controller's adaptive estimate does not identify :math:`K_\tau` (it only needs
+:math:`\vartheta = \theta/K_\tau` to make the tracking error small), so a dedicated estimator
+fits the module's own motor equation, eqs. (6) and (8):
+
+.. math::
+
+    K_\tau \tau_c - M\ddot q - B\dot q - F_c s - F_s e^{-F_\tau\dot q^2} s - c
+        = \frac{\eta\tau_s + \mu}{\gamma},\qquad s = \mathrm{sat}(\dot q)
+
+with unknowns :math:`p = [K_\tau, M, B, F_c, F_s, c]`. :math:`M` also absorbs the part of
+the coupling :math:`\delta_i` of eq. (7) that correlates with the joint's own acceleration;
+:math:`c` absorbs offsets. Every signal goes through the same first-order filter
+:math:`H(s) = a/(s+a)` (``filter_hz``); the filtered acceleration is the derivative of the
+filtered velocity, so no raw differentiation is needed.
+
+The fit is exponentially weighted least squares with a Gaussian prior around the nominal
+model (ridge regularisation, re-weighted every update so the prior neither fades nor
+accumulates):
+
+.. math::
+
+    \hat p = \arg\min_p \sum_k \lambda^{N-k}(y_k - \phi_k^T p)^2 + (p - p_0)^T R (p - p_0),
+    \quad R = \mathrm{diag}(\sigma_j^{-2})
+
+It is needed because, when the link load is nearly proportional to the joint acceleration
+(outer joints), :math:`K_\tau` and :math:`M` can trade against each other along one
+direction that the data do not see; the prior on :math:`M` (known from the data sheet) pins
+that direction. Updates are skipped right after a velocity reversal (friction is then not
+the sign function) and while the command is too small to carry information.
+
+When the module's own detector raises its flag, :meth:`restart` drops the pre-fault data:
+least squares over data from two regimes (K_tau = 1 and K_tau = 0.3) is not a compromise but
+can be wildly off along the weak direction (seen: K_tau estimate 0 for two seconds after the
+Section V joint-3 fault with forgetting alone). Forgetting still tracks slow drifts and any
+change the detector misses.
+
+Limit, said plainly: :math:`K_\tau` and the torque-sensor gain enter the equation almost
+alike, so a sensor-gain error of a few percent biases :math:`\hat K_\tau` by about as much.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mrr_ftc_nodes.core.params import HealthConfig, NominalModel
+
+
+class EffectivenessEstimator:
+    """Filtered-regressor, prior-regularised least squares estimate of K_tau."""
+
+    def __init__(self, config: HealthConfig, nominal: NominalModel, stribeck: float,
+                 control_period: float):
+        self.config = config
+        self.nominal = nominal
+        self.stribeck = stribeck
+        self._alpha = 1.0 - math.exp(-2.0 * math.pi * config.filter_hz * control_period)
+        self._every = max(1, round(1.0 / (config.update_rate * control_period)))
+        self._lambda = math.exp(-self._every * control_period / config.forgetting_time)
+        m = nominal.rotor_inertia * nominal.gear_ratio
+        self._p0 = np.array([1.0, m, nominal.viscous, nominal.coulomb, nominal.static, 0.0])
+        sigma = np.array(config.prior_std) * np.array([1.0, m, 1.0, 1.0, 1.0, 1.0])
+        self._prior = np.diag(1.0 / sigma ** 2)
+        self._info = self._prior.copy()           # sum of weighted phi phi^T, plus R
+        self._vec = self._prior @ self._p0        # sum of weighted phi y, plus R p0
+        self.p = self._p0.copy()
+        self._filt: list[float] | None = None     # [tau_c, qdot, sign, exp*sign, load]
+        self._prev_qdot_f = 0.0
+        self._count = 0
+        self._holdoff_samples = round(4.0 / (2.0 * math.pi * config.filter_hz * control_period))
+        self._holdoff = self._holdoff_samples     # the filters start from one raw sample
+
+    def restart(self) -> None:
+        """Forget the data of before a detected change (a fault) and wait until the
+        filters no longer hold pre-change signals (4 filter time constants)."""
+        self._info = self._prior.copy()
+        self._vec = self._prior @ self._p0
+        self._holdoff = self._holdoff_samples
+
+    @property
+    def k_hat(self) -> float:
+        """Current estimate of K_tau, clipped to the physical range [0, 1.5]."""
+        k = float(self.p[0])
+        return 0.0 if k < 0.0 else 1.5 if k > 1.5 else k
+
+    def update(self, dt: float, qdot: float, tau_s: float, tau_c_applied: float) -> float:
+        """Feed one sample (the command applied over the period that ended now)."""
+        n = self.nominal
+        s = (qdot > 0.0) - (qdot < 0.0)
+        es = math.exp(-self.stribeck * qdot * qdot) * s
+        load = (n.sensor_gain * tau_s + n.sensor_offset) / n.gear_ratio      # eq. (8)
+        raw = (tau_c_applied, qdot, float(s), es, load)
+        f = self._filt
+        if f is None:
+            self._filt = list(raw)
+            self._prev_qdot_f = qdot
+            return self.k_hat
+        a = self._alpha
+        for i in range(5):
+            f[i] += a * (raw[i] - f[i])
+        qddot_f = (f[1] - self._prev_qdot_f) / dt
+        self._prev_qdot_f = f[1]
+        self._count += 1
+        cfg = self.config
+        if self._holdoff > 0:
+            self._holdoff -= 1
+            return self.k_hat
+        if (self._count % self._every or abs(f[0]) < cfg.min_excitation
+                or abs(f[2]) < cfg.reversal_guard):
+            return self.k_hat
+        phi = np.array((f[0], -qddot_f, -f[1], -f[2], -f[3], -1.0))   # eqs. (6), (11)
+        lam = self._lambda
+        self._info = lam * self._info + np.outer(phi, phi) + (1.0 - lam) * self._prior
+        self._vec = lam * self._vec + phi * f[4] + (1.0 - lam) * (self._prior @ self._p0)
+        self.p = np.linalg.solve(self._info, self._vec)
+        return self.k_hat

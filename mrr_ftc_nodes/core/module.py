@@ -1,0 +1,94 @@
+"""One joint module's whole core: controller, observer, detector, health estimator.
+
+:class:`JointModuleCore` is what a module node (or the offline runner) owns. It is fed only
+with the module's own measurement ``(t, q, qdot, tau_s)`` and returns the motor command and
+a small report. Nothing here knows other modules, link dynamics or ROS.
+
+Input handling: a sample with a non-finite value, or whose time does not advance, is
+rejected. The module then commands zero motor torque (the safe state chosen here: a healthy
+neighbour or the brake holds the joint, and a zero command cannot inject energy), keeps its
+estimates untouched, and reports ``state = 'invalid_input'`` with the reason. The next valid
+sample resumes normal operation; the observer restarts from the measured velocity after a
+rejected sample so the gap cannot show up as a residual spike.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mrr_ftc_nodes.core.controller import AdaptiveController
+from mrr_ftc_nodes.core.detector import FaultDetector
+from mrr_ftc_nodes.core.health import EffectivenessEstimator
+from mrr_ftc_nodes.core.observer import VelocityObserver
+from mrr_ftc_nodes.core.params import ModuleConfig
+from mrr_ftc_nodes.core.trajectory import SineTrajectory
+
+OK = "ok"
+INVALID_INPUT = "invalid_input"
+
+
+@dataclass(frozen=True)
+class ModuleOutput:
+    """What one step of a module produces."""
+
+    tau_c: float
+    residual: float
+    fault: bool
+    fault_rising: bool
+    k_hat: float
+    q_d: float
+    q_e: float
+    state: str
+    reason: str = ""
+
+
+class JointModuleCore:
+    """Controller (20)-(23), observer (34)-(38), detector and K_tau estimator of one module."""
+
+    def __init__(self, config: ModuleConfig, trajectory: SineTrajectory,
+                 control_period: float):
+        if not (math.isfinite(control_period) and control_period > 0.0):
+            raise ValueError(f"control_period: must be > 0 s, got {control_period!r}")
+        self.config = config
+        self.trajectory = trajectory
+        self.control_period = control_period
+        self.controller = AdaptiveController(config.controller, config.nominal)
+        self.observer = VelocityObserver(config.observer, config.nominal)
+        self.detector = FaultDetector(config.detector)
+        self.health = EffectivenessEstimator(config.health, config.nominal,
+                                             config.controller.stribeck, control_period)
+        self._t_prev: float | None = None
+        self._tau_applied = 0.0
+        self._residual = 0.0
+
+    def step(self, t: float, q: float, qdot: float, tau_s: float) -> ModuleOutput:
+        """One control step from this module's own measurement at time ``t``."""
+        t, q, qdot, tau_s = float(t), float(q), float(qdot), float(tau_s)
+        reason = self._reject_reason(t, q, qdot, tau_s)
+        if reason:
+            self._tau_applied = 0.0
+            self.observer.v = None
+            return ModuleOutput(0.0, self._residual, self.detector.fault, False,
+                                self.health.k_hat, math.nan, math.nan, INVALID_INPUT, reason)
+        first = self._t_prev is None
+        dt = self.control_period if first else t - self._t_prev
+        self._t_prev = t
+        residual = self.observer.update(dt, qdot, tau_s, self._tau_applied)
+        self._residual = residual
+        rising = self.detector.update(t, residual)
+        if rising:
+            self.health.restart()
+        k_hat = self.health.update(dt, qdot, tau_s, self._tau_applied)
+        q_d, qdot_d, qddot_d = self.trajectory(t)
+        out = self.controller.update(self.control_period, q, qdot, tau_s, q_d, qdot_d, qddot_d)
+        self._tau_applied = out.tau_c
+        return ModuleOutput(out.tau_c, residual, self.detector.fault, rising, k_hat, q_d,
+                            out.q_e, OK)
+
+    def _reject_reason(self, t: float, q: float, qdot: float, tau_s: float) -> str:
+        for name, value in (("t", t), ("q", q), ("qdot", qdot), ("tau_s", tau_s)):
+            if not math.isfinite(value):
+                return f"{name} is not finite ({value!r})"
+        if self._t_prev is not None and t <= self._t_prev:
+            return f"time did not advance (t = {t!r} s after {self._t_prev!r} s)"
+        return ""

@@ -1,0 +1,334 @@
+"""One schema for every per-module setting: the core, the scenario validator and the node.
+
+Each setting is a field of a frozen dataclass group (`NominalModel`, `ControllerConfig`,
+`ObserverConfig`, `DetectorConfig`, `HealthConfig`). The field's metadata carries the
+description (units, the paper's symbol), the allowed range and, for arrays, the length. From
+that single definition
+
+* :func:`json_schema` builds the JSON Schema that validates a scenario file's module blocks,
+* :func:`parameter_specs` lists ``(dotted_name, default, spec)`` for the ROS node, which
+  declares each as a parameter with a descriptor and range,
+* :func:`build_module_config` turns a nested mapping (scenario block, or parameters) into a
+  validated :class:`ModuleConfig`, raising :class:`ConfigError` naming the field and range.
+
+Defaults are the paper's Section V values (eq. 44 and the text after Table I) where the paper
+gives one; the numerical choices that the paper leaves open (adaptation rates, projection
+bounds, boundary layers, sub-steps) are explained in each description and in the README.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, of the wrong type, or out of its allowed range."""
+
+
+def setting(default, description, *, ge=None, gt=None, le=None, lt=None, choices=None,
+            length=None, min_length=None):
+    """A dataclass field carrying its own description and validation rule."""
+    meta = {"description": description, "ge": ge, "gt": gt, "le": le, "lt": lt,
+            "choices": tuple(choices) if choices else None, "length": length,
+            "min_length": min_length}
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class NominalModel:
+    """What a module knows of its own hardware (data sheet and offline identification)."""
+
+    rotor_inertia: float = setting(0.4, "I_m: nominal rotor inertia [kg m^2]", gt=0.0)
+    gear_ratio: float = setting(10.0, "gamma: gear reduction ratio [-]", ge=1.0)
+    viscous: float = setting(1.2, "B: nominal viscous friction, rotor side [N m s/rad]", ge=0.0)
+    coulomb: float = setting(1.0, "F_c: nominal Coulomb friction, rotor side [N m]", ge=0.0)
+    static: float = setting(0.8, "F_s: nominal static (Stribeck) friction [N m]", ge=0.0)
+    stribeck: float = setting(
+        80.0, "F_tau: nominal Stribeck velocity parameter used by the observer [s^2/rad^2]",
+        ge=0.0)
+    sensor_gain: float = setting(
+        1.0, "eta: nominal torque-sensor gain, tau_J = eta tau_s + mu, eq. (8) [-]", gt=0.0)
+    sensor_offset: float = setting(
+        0.0, "mu: nominal torque-sensor offset, eq. (8) [N m]", ge=-1e4, le=1e4)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Adaptive fault-tolerant controller, eqs. (20)-(23)."""
+
+    lam: float = setting(100.0, "lambda: sliding-variable slope, eq. (20) [1/s]", gt=0.0)
+    k_d: float = setting(100.0, "K_D: feedback gain on q_r, eq. (21) [N m s/rad]", ge=0.0)
+    rho: float = setting(2.0, "rho: robust-term amplitude, eq. (23) [N m]", ge=0.0)
+    epsilon: float = setting(0.1, "epsilon: robust-term boundary layer, eq. (23) [rad/s]",
+                             gt=0.0)
+    stribeck: float = setting(
+        100.0, "F_tau: Stribeck parameter in the regressor Y, eq. (11) [s^2/rad^2]", ge=0.0)
+    friction_sign_width: float = setting(
+        0.002, "width of the sat(qdot) boundary layer in Y, 0 = sign as eq. (5) [rad/s]; "
+        "keeps encoder noise near zero speed from toggling the friction compensation", ge=0.0)
+    friction_velocity: str = setting(
+        "reference", "velocity in the friction slots of Y: 'measured' (qdot, as printed) or "
+        "'reference' (qdot_a of eq. 20): a stuck joint has qdot = 0, so with 'measured' the "
+        "friction compensation vanishes exactly when break-away needs it",
+        choices=("measured", "reference"))
+    adaptation_rates: tuple = setting(
+        (10.0, 5.0, 50.0, 50.0, 0.05, 1.0),
+        "Gamma^-1 diagonal, eq. (22), per entry of theta = [M, B, F_c, F_s, kappa, l]/K_tau. "
+        "The paper's Gamma = I diverges at 1 kHz on the kappa entry (its regressor tau_s is "
+        "~100 N m, and the friction entries must triple within a second after a fault; "
+        "rates are scaled to each regressor's magnitude (see README)",
+        ge=0.0, length=6)
+    theta_initial: tuple = setting(
+        (), "initial estimate of theta/K_tau; empty = nominal [I_m gamma, B, F_c, F_s, "
+        "eta/gamma, mu/gamma]", length=None)
+    theta_min: tuple = setting(
+        (0.5, 0.0, 0.0, 0.0, 0.0, -5.0), "projection lower bounds of the estimate, eq. (22)",
+        length=6)
+    theta_max: tuple = setting(
+        (80.0, 30.0, 20.0, 40.0, 1.0, 5.0),
+        "projection upper bounds of the estimate (a healthy value divided by the smallest "
+        "K_tau the module must tolerate)", length=6)
+    torque_limit: float = setting(300.0, "|tau_c| saturation of the motor command [N m]",
+                                  gt=0.0)
+
+
+@dataclass(frozen=True)
+class ObserverConfig:
+    """Velocity observer, eqs. (35)-(38)."""
+
+    k1: float = setting(20.0, "K_1: linear observer gain, eq. (37) [1/s]", gt=0.0)
+    k2: float = setting(10.0, "K_2: switching observer gain, eq. (37) [rad/s^2]", ge=0.0)
+    rho_f: float = setting(1.0, "rho_F: robust-term amplitude, eq. (38) [N m]", ge=0.0)
+    epsilon0: float = setting(0.2, "epsilon_0: robust-term boundary layer, eq. (38) [rad/s]",
+                              gt=0.0)
+    sign_width: float = setting(
+        0.1, "width of the boundary layer replacing sat(e) in the K_2 term; 0 = sign exactly "
+        "as printed (which hides the Section V joint-1 fault) [rad/s]", ge=0.0)
+    substeps: int = setting(
+        10, "integration sub-steps per control period, inputs interpolated linearly; "
+        "1 = explicit Euler at the control rate as a literal reading", ge=1, le=1000)
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Residual threshold test and fault-flag policy (Section IV)."""
+
+    threshold: float = setting(0.01, "epsilon_f: fault when |e| > threshold [rad/s]", gt=0.0)
+    residual: str = setting(
+        "observer", "residual source: 'observer' (e = v - qdot, eq. 34)", choices=("observer",))
+    latch: bool = setting(
+        True, "keep the fault flag set once raised until reset (a lost actuator needs "
+        "maintenance); False: clear after the residual stayed below threshold for clear_after")
+    clear_after: float = setting(
+        1.0, "with latch False: time below threshold before the flag clears [s]", ge=0.0)
+    arm_delay: float = setting(
+        0.25, "the test starts this long after the module (re)starts: the observer needs a "
+        "few 1/K_1 to converge from v = qdot and the adaptive estimates from their initial "
+        "values [s]", ge=0.0)
+    confirm_samples: int = setting(
+        1, "consecutive samples above threshold needed to raise the flag", ge=1, le=1000)
+
+
+@dataclass(frozen=True)
+class HealthConfig:
+    """Local estimator of the actuator effectiveness K_tau (the paper's 'health')."""
+
+    filter_hz: float = setting(
+        5.0, "cut-off of the first-order filter applied alike to every signal of the motor "
+        "equation, so no raw acceleration is needed [Hz]", gt=0.0, le=1000.0)
+    forgetting_time: float = setting(
+        1.5, "time constant of the exponential forgetting of old data [s]", gt=0.0)
+    update_rate: float = setting(
+        200.0, "least-squares update rate (the filters run at the control rate) [Hz]",
+        gt=0.0)
+    prior_std: tuple = setting(
+        (1.0, 0.25, 0.5, 1.0, 2.0, 1.0),
+        "prior standard deviation of [K_tau, M/(I_m gamma), B, F_c, F_s, c] around the "
+        "nominal model, relative to a 1 N m equation error; resolves the K_tau/inertia "
+        "ambiguity when the load is proportional to the acceleration", gt=0.0, length=6)
+    reversal_guard: float = setting(
+        0.9, "skip updates while |filtered sign(qdot)| is below this, i.e. right after a "
+        "velocity reversal where friction is not the model's sign function [-]",
+        ge=0.0, le=1.0)
+    min_excitation: float = setting(
+        0.5, "skip updates while the filtered command magnitude is below this [N m]", ge=0.0)
+
+
+@dataclass(frozen=True)
+class ModuleConfig:
+    """Everything one joint module needs, from its own data only."""
+
+    nominal: NominalModel = NominalModel()
+    controller: ControllerConfig = ControllerConfig()
+    observer: ObserverConfig = ObserverConfig()
+    detector: DetectorConfig = DetectorConfig()
+    health: HealthConfig = HealthConfig()
+
+
+GROUPS: dict[str, type] = {"nominal": NominalModel, "controller": ControllerConfig,
+                           "observer": ObserverConfig, "detector": DetectorConfig,
+                           "health": HealthConfig}
+
+
+def _kind(default) -> str:
+    if isinstance(default, bool):
+        return "bool"
+    if isinstance(default, int):
+        return "int"
+    if isinstance(default, float):
+        return "float"
+    if isinstance(default, str):
+        return "str"
+    return "float_array"
+
+
+def range_text(meta: Mapping[str, Any]) -> str:
+    """Human text of a field's allowed range, e.g. '> 0' or 'one of observer'."""
+    parts = []
+    if meta.get("choices"):
+        return "one of " + ", ".join(map(str, meta["choices"]))
+    for key, op in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+        if meta.get(key) is not None:
+            parts.append(f"{op} {meta[key]:g}")
+    if meta.get("length") is not None:
+        parts.append(f"length {meta['length']}")
+    return " and ".join(parts) if parts else "any finite value"
+
+
+def _check_number(path: str, value, meta) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{path}: expected a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{path}: must be finite, got {value!r}")
+    bad = ((meta.get("gt") is not None and not value > meta["gt"])
+           or (meta.get("ge") is not None and not value >= meta["ge"])
+           or (meta.get("lt") is not None and not value < meta["lt"])
+           or (meta.get("le") is not None and not value <= meta["le"]))
+    if bad:
+        raise ConfigError(f"{path}: must be {range_text(meta)}, got {value!r}")
+    return value
+
+
+def check_value(path: str, value, default, meta):
+    """Validate one value against its field definition; return it normalised."""
+    kind = _kind(default)
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{path}: expected true or false, got {value!r}")
+        return value
+    if kind == "str":
+        if not isinstance(value, str) or (meta.get("choices") and value not in meta["choices"]):
+            raise ConfigError(f"{path}: must be {range_text(meta)}, got {value!r}")
+        return value
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{path}: expected an integer, got {value!r}")
+        return int(_check_number(path, value, meta))
+    if kind == "float":
+        return float(_check_number(path, value, meta))
+    if isinstance(value, str | bytes) or not hasattr(value, "__iter__"):
+        raise ConfigError(f"{path}: expected a list of numbers, got {value!r}")
+    items = tuple(value)
+    length = meta.get("length")
+    if length is not None and len(items) != length:
+        raise ConfigError(f"{path}: expected {length} numbers, got {len(items)}")
+    elem_meta = {k: meta.get(k) for k in ("gt", "ge", "lt", "le")}
+    return tuple(float(_check_number(f"{path}[{i}]", v, elem_meta)) for i, v in enumerate(items))
+
+
+def build_group(cls, values: Mapping[str, Any] | None, path: str):
+    """Build one dataclass group from a mapping, validating every given field."""
+    values = dict(values or {})
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise ConfigError(f"{path}.{unknown[0]}: unknown setting (allowed: "
+                          f"{', '.join(sorted(known))})")
+    kwargs = {name: check_value(f"{path}.{name}", values[name], known[name].default,
+                                known[name].metadata)
+              for name in values}
+    return cls(**kwargs)
+
+
+def build_module_config(values: Mapping[str, Any] | None = None,
+                        path: str = "module") -> ModuleConfig:
+    """Nested mapping ``{group: {field: value}}`` -> validated :class:`ModuleConfig`."""
+    values = dict(values or {})
+    unknown = sorted(set(values) - set(GROUPS))
+    if unknown:
+        raise ConfigError(f"{path}.{unknown[0]}: unknown block (allowed: "
+                          f"{', '.join(GROUPS)})")
+    config = ModuleConfig(**{name: build_group(cls, values.get(name), f"{path}.{name}")
+                             for name, cls in GROUPS.items()})
+    _cross_check(config, path)
+    return config
+
+
+def _cross_check(config: ModuleConfig, path: str) -> None:
+    ctrl = config.controller
+    for i, (lo, hi) in enumerate(zip(ctrl.theta_min, ctrl.theta_max, strict=True)):
+        if lo > hi:
+            raise ConfigError(f"{path}.controller.theta_min[{i}]: must be <= theta_max[{i}] "
+                              f"({hi:g}), got {lo:g}")
+    if ctrl.theta_initial and len(ctrl.theta_initial) != 6:
+        raise ConfigError(f"{path}.controller.theta_initial: expected 0 or 6 numbers, got "
+                          f"{len(ctrl.theta_initial)}")
+
+
+def parameter_specs():
+    """Yield ``(dotted_name, default, metadata)`` for every module setting (for ROS)."""
+    for group, cls in GROUPS.items():
+        for f in dataclasses.fields(cls):
+            yield f"{group}.{f.name}", f.default, f.metadata
+
+
+def flatten(config: ModuleConfig) -> dict[str, Any]:
+    """``ModuleConfig`` -> ``{dotted_name: value}`` (the inverse of :func:`unflatten`)."""
+    return {f"{group}.{name}": value
+            for group in GROUPS
+            for name, value in dataclasses.asdict(getattr(config, group)).items()}
+
+
+def unflatten(flat: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """``{dotted_name: value}`` -> ``{group: {field: value}}``."""
+    nested: dict[str, dict[str, Any]] = {}
+    for dotted, value in flat.items():
+        group, _, name = dotted.partition(".")
+        nested.setdefault(group, {})[name] = value
+    return nested
+
+
+def _json_field(default, meta) -> dict[str, Any]:
+    kind = _kind(default)
+    schema: dict[str, Any] = {"description": meta["description"]}
+    bounds = {"minimum": meta.get("ge"), "exclusiveMinimum": meta.get("gt"),
+              "maximum": meta.get("le"), "exclusiveMaximum": meta.get("lt")}
+    bounds = {k: v for k, v in bounds.items() if v is not None}
+    if kind == "bool":
+        schema["type"] = "boolean"
+    elif kind == "str":
+        schema["type"] = "string"
+        if meta.get("choices"):
+            schema["enum"] = list(meta["choices"])
+    elif kind == "int":
+        schema.update(type="integer", **bounds)
+    elif kind == "float":
+        schema.update(type="number", **bounds)
+    else:
+        schema.update(type="array", items={"type": "number", **bounds})
+        if meta.get("length") is not None:
+            schema.update(minItems=meta["length"], maxItems=meta["length"])
+    return schema
+
+
+def json_schema() -> dict[str, Any]:
+    """JSON Schema of the per-module blocks, generated from the dataclass fields."""
+    return {
+        name: {"type": "object", "additionalProperties": False,
+               "properties": {f.name: _json_field(f.default, f.metadata)
+                              for f in dataclasses.fields(cls)}}
+        for name, cls in GROUPS.items()
+    }

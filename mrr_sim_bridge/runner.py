@@ -1,0 +1,123 @@
+"""Offline closed loop: the physics and one :class:`JointModuleCore` per module, no ROS.
+
+Data flows one way each control period: the plant's sensors -> each module's core, fed only
+with that module's own sample -> the commands -> the plant, which holds them over
+``physics_rate / control_rate`` physics steps. Events (faults, payload) are applied at the
+first control instant at or after their time. The ROS lockstep mode reproduces this loop
+exactly, which is what the determinism test compares.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from mrr_ftc_nodes.core.module import JointModuleCore
+from mrr_sim_bridge.physics.chain import ChainPlant
+from mrr_sim_bridge.report import Recorder, compute_metrics, write_outputs
+from mrr_sim_bridge.scenario import Scenario
+
+
+@dataclass
+class RunResult:
+    """A finished offline run."""
+
+    scenario: Scenario
+    recorder: Recorder
+    metrics: dict
+    cores: list[JointModuleCore]
+    paths: list[Path]
+
+
+def build_plant(scenario: Scenario) -> ChainPlant:
+    """The physics of a scenario, started on the desired trajectory at t = 0."""
+    q0 = [m.trajectory(0.0)[0] for m in scenario.modules]
+    qdot0 = [m.trajectory(0.0)[1] for m in scenario.modules]
+    plant = ChainPlant([m.hardware for m in scenario.modules], gravity=scenario.gravity,
+                       physics_dt=1.0 / scenario.physics_rate, seed=scenario.seed,
+                       q0=q0, qdot0=qdot0)
+    plant.set_payload_mass(scenario.payload_mass)
+    return plant
+
+
+def build_cores(scenario: Scenario) -> list[JointModuleCore]:
+    return [JointModuleCore(m.config, m.trajectory, scenario.control_period)
+            for m in scenario.modules]
+
+
+def thresholds_of(scenario: Scenario) -> dict[str, float]:
+    return {m.hardware.name: m.config.detector.threshold for m in scenario.modules}
+
+
+def armed_after_of(scenario: Scenario) -> dict[str, float]:
+    return {m.hardware.name: m.config.detector.arm_delay for m in scenario.modules}
+
+
+def onsets_of(scenario: Scenario) -> dict[str, list[float]]:
+    return {name: scenario.fault_onsets(name) for name in scenario.names}
+
+
+def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
+        plots: bool = True, csv_rate: float = 200.0,
+        on_step: Callable[[int, float], None] | None = None) -> RunResult:
+    """Run a scenario offline; write metrics, time series and plots into ``out`` if given."""
+    plant = build_plant(scenario)
+    cores = build_cores(scenario)
+    names = scenario.names
+    n_steps = int(round(scenario.duration * scenario.control_rate)) + 1
+    rec = Recorder(names, n_steps)
+    k_true = [1.0] * len(names)
+    index = {name: i for i, name in enumerate(names)}
+    pending = list(scenario.events)
+    dt = scenario.control_period
+    substeps = scenario.substeps
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_steps, desc=scenario.name, unit="step", mininterval=0.5,
+                   leave=False)
+    wall0 = time.perf_counter()
+    try:
+        for k in range(n_steps):
+            t = k * dt
+            while pending and pending[0].t <= t + 1e-9:
+                ev = pending.pop(0)
+                if ev.payload_mass is not None:
+                    plant.set_payload_mass(ev.payload_mass)
+                else:
+                    i = index[ev.module]
+                    plant.set_actuator_effectiveness(i, ev.actuator_effectiveness)
+                    k_true[i] = ev.actuator_effectiveness
+            samples = plant.read_sensors()
+            commands = []
+            row = {}
+            for i, (core, s) in enumerate(zip(cores, samples, strict=True)):
+                o = core.step(t, s.q, s.qdot, s.tau_s)
+                commands.append(o.tau_c)
+                row[names[i]] = (s.q, o.q_d, o.residual, float(o.fault), o.tau_c, s.tau_s,
+                                 k_true[i], o.k_hat)
+            rec.add(t, row)
+            if on_step is not None:
+                on_step(k, t)
+            plant.apply_commands(commands)
+            plant.advance(substeps)
+            if bar is not None and k % 1000 == 0:
+                bar.update(min(1000, n_steps - bar.n))
+    finally:
+        if bar is not None:
+            bar.close()
+        plant.close()
+    wall = time.perf_counter() - wall0
+    thresholds, onsets = thresholds_of(scenario), onsets_of(scenario)
+    metrics = compute_metrics(rec, onsets=onsets, thresholds=thresholds,
+                              duration=scenario.duration, control_rate=scenario.control_rate,
+                              wall_time=wall, armed_after=armed_after_of(scenario),
+                              extra={"scenario": scenario.name})
+    paths: list[Path] = []
+    if out is not None:
+        every = max(1, round(scenario.control_rate / csv_rate)) if csv_rate > 0 else 1
+        paths = write_outputs(rec, metrics, Path(out), thresholds=thresholds, onsets=onsets,
+                              title=scenario.name, csv_every=every, plots=plots)
+    return RunResult(scenario, rec, metrics, cores, paths)

@@ -1,0 +1,331 @@
+"""Scenario files: the chain's hardware, each module's settings, and timed events.
+
+A scenario is YAML, validated against a JSON Schema (field path and allowed range in every
+error) and turned into plain objects: the hardware list for the physics, one
+:class:`~mrr_ftc_nodes.core.params.ModuleConfig` and trajectory per module, and the events.
+The per-module blocks (``nominal``, ``controller``, ``observer``, ``detector``, ``health``)
+are validated by the schema generated from :mod:`mrr_ftc_nodes.core.params`, the same one
+the module node declares its ROS parameters from.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import yaml
+
+from mrr_ftc_nodes.core import params
+from mrr_ftc_nodes.core.params import ConfigError, ModuleConfig
+from mrr_ftc_nodes.core.trajectory import SineTrajectory
+from mrr_ftc_nodes.core.trajectory import from_spec as trajectory_from_spec
+from mrr_sim_bridge.report import RESERVED_KEYS
+from mrr_sim_bridge.physics.hardware import (ActuatorSpec, EncoderSpec, FrictionSpec, LinkSpec,
+                                             ModuleHardware, TorqueSensorSpec)
+
+MODULE_NAME_PATTERN = "^[a-z][a-z0-9_]{0,31}$"
+
+
+def _num(description, **bounds):
+    return {"type": "number", "description": description, **bounds}
+
+
+_FRICTION = {
+    "type": "object", "additionalProperties": False,
+    "required": ["viscous", "coulomb", "static", "stribeck"],
+    "properties": {
+        "viscous": _num("B, rotor side [N m s/rad]", minimum=0),
+        "coulomb": _num("F_c [N m]", minimum=0),
+        "static": _num("F_s [N m]", minimum=0),
+        "stribeck": _num("F_tau [s^2/rad^2]", minimum=0),
+    },
+}
+
+_MODULE = {
+    "type": "object", "additionalProperties": False,
+    "required": ["name", "link", "actuator"],
+    "properties": {
+        "name": {"type": "string", "pattern": MODULE_NAME_PATTERN,
+                 "description": "module name, also its ROS namespace /mrr/<name>"},
+        "link": {
+            "type": "object", "additionalProperties": False,
+            "required": ["mass", "length", "com", "inertia"],
+            "properties": {
+                "mass": _num("link mass [kg]", exclusiveMinimum=0),
+                "length": _num("joint-to-joint length [m]", exclusiveMinimum=0, maximum=10),
+                "com": _num("joint axis to centre of mass [m]", minimum=0),
+                "inertia": _num("inertia about the COM, joint axis [kg m^2]",
+                                exclusiveMinimum=0),
+            },
+        },
+        "actuator": {
+            "type": "object", "additionalProperties": False,
+            "required": ["rotor_inertia", "gear_ratio", "friction"],
+            "properties": {
+                "rotor_inertia": _num("I_m [kg m^2]", exclusiveMinimum=0),
+                "gear_ratio": _num("gamma [-]", minimum=1),
+                "friction": _FRICTION,
+            },
+        },
+        "torque_sensor": {
+            "type": "object", "additionalProperties": False,
+            "properties": {
+                "gain": _num("eta of eq. (8): tau_J = gain tau_s + offset [-]",
+                             exclusiveMinimum=0),
+                "offset": _num("mu of eq. (8) [N m]", minimum=-1e4, maximum=1e4),
+                "noise_std": _num("white noise on the sensor output [N m]", minimum=0),
+            },
+        },
+        "encoder": {
+            "type": "object", "additionalProperties": False,
+            "properties": {
+                "counts_per_rev": {"type": "integer", "minimum": 0,
+                                   "description": "motor-side counts per turn, 0 = ideal"},
+                "velocity_filter_hz": _num("drive's velocity low-pass, 0 = none [Hz]",
+                                           minimum=0),
+            },
+        },
+        "trajectory": {"type": "object", "required": ["type"],
+                       "description": "desired q_d(t): sines, paper_sec5 or paper_sec6"},
+        **params.json_schema(),
+    },
+}
+
+_EVENT = {
+    "type": "object",
+    "required": ["t"],
+    "properties": {
+        "t": _num("event time [s]", minimum=0),
+        "module": {"type": "string"},
+        "actuator_effectiveness": _num("new K_tau of the module [-]", minimum=0, maximum=1),
+        "payload_mass": _num("new tip payload [kg]", minimum=0, maximum=1000),
+    },
+    "additionalProperties": False,
+    "oneOf": [
+        {"required": ["module", "actuator_effectiveness"],
+         "not": {"required": ["payload_mass"]}},
+        {"required": ["payload_mass"], "not": {"required": ["module"]}},
+    ],
+}
+
+SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "mrr_ftc scenario",
+    "type": "object", "additionalProperties": False,
+    "required": ["name", "duration", "control_rate", "modules"],
+    "properties": {
+        "name": {"type": "string", "minLength": 1},
+        "description": {"type": "string"},
+        "duration": _num("simulated time [s]", exclusiveMinimum=0, maximum=86400),
+        "control_rate": _num("module control rate [Hz]", minimum=10, maximum=20000),
+        "physics_rate": _num("physics rate, an integer multiple of control_rate [Hz]",
+                             minimum=10, maximum=100000),
+        "gravity": {"type": "boolean",
+                    "description": "true: joint axes horizontal (vertical plane)"},
+        "seed": {"type": "integer", "minimum": 0},
+        "payload_mass": _num("tip payload at t = 0 [kg]", minimum=0, maximum=1000),
+        "thresholds_file": {"type": "string", "minLength": 1,
+                            "description": "YAML written by `mrr calibrate` (path relative "
+                                           "to the scenario file); its thresholds replace "
+                                           "detector.threshold of the modules it names"},
+        "modules": {"type": "array", "minItems": 1, "maxItems": 64, "items": _MODULE},
+        "events": {"type": "array", "items": _EVENT},
+    },
+}
+
+DEFAULT_PHYSICS_RATE = 2000.0
+
+
+@dataclass(frozen=True)
+class Event:
+    """A timed change: a module's actuator effectiveness, or the tip payload."""
+
+    t: float
+    module: str | None = None
+    actuator_effectiveness: float | None = None
+    payload_mass: float | None = None
+
+
+@dataclass(frozen=True)
+class ModuleSetup:
+    """One module of a scenario: its hardware (for the physics) and its own settings."""
+
+    hardware: ModuleHardware
+    config: ModuleConfig
+    trajectory: SineTrajectory
+    trajectory_spec: dict = field(compare=False)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario."""
+
+    name: str
+    duration: float
+    control_rate: float
+    physics_rate: float
+    gravity: bool
+    seed: int
+    payload_mass: float
+    modules: tuple[ModuleSetup, ...]
+    events: tuple[Event, ...]
+    raw: dict = field(compare=False, repr=False)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(m.hardware.name for m in self.modules)
+
+    @property
+    def control_period(self) -> float:
+        return 1.0 / self.control_rate
+
+    @property
+    def substeps(self) -> int:
+        return round(self.physics_rate / self.control_rate)
+
+    def fault_onsets(self, module: str) -> list[float]:
+        """Times at which the module's K_tau drops below its previous value."""
+        k = 1.0
+        onsets = []
+        for ev in self.events:
+            if ev.module == module and ev.actuator_effectiveness is not None:
+                if ev.actuator_effectiveness < k:
+                    onsets.append(ev.t)
+                k = ev.actuator_effectiveness
+        return onsets
+
+
+def _path(error: jsonschema.ValidationError) -> str:
+    out = ""
+    for part in error.absolute_path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "(top level)"
+
+
+def _describe(error: jsonschema.ValidationError) -> str:
+    if error.validator == "oneOf" and "t" in (error.instance or {}):
+        return ("an event needs either 'module' with 'actuator_effectiveness' (0..1) or "
+                "'payload_mass' (>= 0 kg)")
+    message = error.message
+    desc = error.schema.get("description") if isinstance(error.schema, dict) else None
+    return f"{message} ({desc})" if desc else message
+
+
+def validate(raw: Any) -> None:
+    """Raise ConfigError with the field path and the rule of the first schema violation."""
+    validator = jsonschema.Draft202012Validator(SCHEMA)
+    errors = sorted(validator.iter_errors(raw), key=lambda e: (list(map(str, e.absolute_path))))
+    if errors:
+        error = errors[0]
+        raise ConfigError(f"{_path(error)}: {_describe(error)}")
+
+
+def _hardware(m: Mapping[str, Any], path: str) -> ModuleHardware:
+    link, act = m["link"], m["actuator"]
+    if link["com"] > link["length"]:
+        raise ConfigError(f"{path}.link.com: must be <= link.length ({link['length']}), "
+                          f"got {link['com']}")
+    return ModuleHardware(
+        name=m["name"],
+        link=LinkSpec(**{k: float(v) for k, v in link.items()}),
+        actuator=ActuatorSpec(rotor_inertia=float(act["rotor_inertia"]),
+                              gear_ratio=float(act["gear_ratio"]),
+                              friction=FrictionSpec(**{k: float(v)
+                                                       for k, v in act["friction"].items()})),
+        torque_sensor=TorqueSensorSpec(**{k: float(v)
+                                          for k, v in m.get("torque_sensor", {}).items()}),
+        encoder=EncoderSpec(**m.get("encoder", {})),
+    )
+
+
+def _apply_thresholds(raw: dict) -> None:
+    path = Path(raw["thresholds_file"])
+    try:
+        record = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"thresholds_file: cannot read {path} ({exc})") from exc
+    thresholds = record.get("thresholds") if isinstance(record, dict) else None
+    if not isinstance(thresholds, dict):
+        raise ConfigError(f"thresholds_file: {path} has no 'thresholds' mapping")
+    by_name = {m["name"]: m for m in raw["modules"]}
+    for name, value in thresholds.items():
+        if name not in by_name:
+            raise ConfigError(f"thresholds_file: {path} names module {name!r}, not in the "
+                              f"scenario ({', '.join(by_name)})")
+        by_name[name].setdefault("detector", {})["threshold"] = value
+
+
+def from_dict(raw: Mapping[str, Any]) -> Scenario:
+    """Validate a scenario mapping and build the :class:`Scenario`."""
+    raw = copy.deepcopy(dict(raw)) if isinstance(raw, Mapping) else raw
+    validate(raw)
+    if "thresholds_file" in raw:
+        _apply_thresholds(raw)
+        validate(raw)
+    control_rate = float(raw["control_rate"])
+    physics_rate = float(raw.get("physics_rate", max(DEFAULT_PHYSICS_RATE, control_rate)))
+    ratio = physics_rate / control_rate
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+        raise ConfigError(f"physics_rate: must be an integer multiple of control_rate "
+                          f"({control_rate:g} Hz), got {physics_rate:g}")
+    modules = []
+    names: set[str] = set()
+    for i, m in enumerate(raw["modules"]):
+        path = f"modules[{i}]"
+        if m["name"] in RESERVED_KEYS:
+            raise ConfigError(f"{path}.name: {m['name']!r} is reserved (metrics.json key)")
+        if m["name"] in names:
+            raise ConfigError(f"{path}.name: module names must be unique, {m['name']!r} "
+                              "appears twice")
+        names.add(m["name"])
+        blocks = {g: m[g] for g in params.GROUPS if g in m}
+        traj_spec = dict(m.get("trajectory", {"type": "paper_sec5"}))
+        modules.append(ModuleSetup(
+            hardware=_hardware(m, path),
+            config=params.build_module_config(blocks, path),
+            trajectory=trajectory_from_spec(traj_spec, f"{path}.trajectory"),
+            trajectory_spec=traj_spec,
+        ))
+    events = []
+    for i, ev in enumerate(raw.get("events", [])):
+        if "module" in ev and ev["module"] not in names:
+            raise ConfigError(f"events[{i}].module: must be one of {', '.join(sorted(names))}, "
+                              f"got {ev['module']!r}")
+        events.append(Event(**ev))
+    events.sort(key=lambda e: e.t)
+    duration = float(raw["duration"])
+    if not math.isfinite(duration):
+        raise ConfigError(f"duration: must be finite, got {duration!r}")
+    return Scenario(
+        name=raw["name"], duration=duration, control_rate=control_rate,
+        physics_rate=physics_rate, gravity=bool(raw.get("gravity", False)),
+        seed=int(raw.get("seed", 0)), payload_mass=float(raw.get("payload_mass", 0.0)),
+        modules=tuple(modules), events=tuple(events), raw=raw,
+    )
+
+
+def load_raw(path: str | Path) -> dict:
+    """Read a scenario YAML file; ConfigError when unreadable or not a mapping."""
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read scenario file ({exc.strerror})") from exc
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: a scenario must be a mapping with name, duration, "
+                          "control_rate and modules")
+    if isinstance(raw.get("thresholds_file"), str):
+        raw["thresholds_file"] = str((Path(path).parent / raw["thresholds_file"]).resolve())
+    return raw
+
+
+def load(path: str | Path) -> Scenario:
+    """Read, validate and build a scenario file."""
+    return from_dict(load_raw(path))
