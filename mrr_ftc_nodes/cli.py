@@ -44,7 +44,8 @@ def resolve_config(path: str) -> Path:
 
 
 def apply_overrides(raw: dict, assignments: list[str]) -> dict:
-    """``--set a.b=1`` and ``--set modules.*.detector.threshold=0.02`` on a scenario mapping."""
+    """``--set a.b=1`` and ``--set modules.*.detector.threshold=0.02`` on a scenario mapping;
+    ``--set key=null`` removes the field."""
     for item in assignments:
         key, sep, text = item.partition("=")
         if not sep or not key:
@@ -70,14 +71,25 @@ def apply_overrides(raw: dict, assignments: list[str]) -> dict:
         for t in targets:
             if not isinstance(t, dict):
                 raise ConfigError(f"--set {key}: cannot set a field of a {type(t).__name__}")
-            t[parts[-1]] = value
+            if value is None:
+                t.pop(parts[-1], None)
+            else:
+                t[parts[-1]] = value
     return raw
 
 
 def _load_scenario_raw(path: str, overrides: list[str]) -> dict:
     from mrr_sim_bridge import scenario
 
-    return apply_overrides(scenario.load_raw(resolve_config(path)), overrides)
+    file = resolve_config(path)
+    raw = apply_overrides(scenario.load_raw(file), overrides)
+    thresholds = raw.get("thresholds_file")
+    if isinstance(thresholds, str) and not Path(thresholds).is_absolute():
+        # given with --set: relative to the working folder if it is there, else to the scenario
+        here = Path(thresholds)
+        raw["thresholds_file"] = str(here.resolve() if here.exists()
+                                     else (file.parent / thresholds).resolve())
+    return raw
 
 
 def print_summary(metrics: dict, names, out=sys.stdout) -> None:

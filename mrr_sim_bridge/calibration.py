@@ -4,8 +4,8 @@ based on the various trials conducted in absence of faults").
 Each variant is the scenario with its actuator-fault events removed and one change:
 
 * ``clean``: as written;
-* ``noise_x{k}_seed{s}``: every torque-sensor noise multiplied by ``k`` (at least
-  ``min_noise_std``), another random seed;
+* ``noise_x{k}_seed{s}``: every torque-sensor noise multiplied by ``k`` (a noiseless sensor
+  gets ``min_noise_std``), another random seed;
 * ``payload_{m}kg``: a tip payload of ``m`` kg added at half the duration.
 
 The threshold of module i is ``margin x max over variants of max |e_i|`` over the samples where
@@ -53,7 +53,8 @@ def variants(raw: dict, *, seeds: int = 2, noise_scale: float = 3.0,
         v["seed"] = int(base.get("seed", 0)) + k
         for m in v["modules"]:
             sensor = m.setdefault("torque_sensor", {})
-            sensor["noise_std"] = max(min_noise_std, noise_scale * sensor.get("noise_std", 0.0))
+            std = sensor.get("noise_std", 0.0)
+            sensor["noise_std"] = noise_scale * std if std > 0.0 else min_noise_std
         out.append(Variant(f"noise_x{noise_scale:g}_seed{v['seed']}", v))
     for mass in payloads:
         v = copy.deepcopy(base)
@@ -81,7 +82,7 @@ def calibrate(raw: dict, *, margin: float = DEFAULT_MARGIN, workers: int = 2,
     """Run the variants and return the calibration record (thresholds included)."""
     if not margin >= 1.0:
         raise scenario_mod.ConfigError(f"margin: must be >= 1, got {margin!r}")
-    scenario_mod.from_dict(raw)  # validate before spending minutes
+    scenario_mod.from_dict(fault_free(raw))  # validate before spending minutes
     runs = variants(raw, **variant_options)
     with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
         maxima = list(pool.map(_max_residuals, runs))

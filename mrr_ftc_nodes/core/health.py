@@ -62,7 +62,7 @@ class EffectivenessEstimator:
         m = nominal.rotor_inertia * nominal.gear_ratio
         self._p0 = np.array([1.0, m, nominal.viscous, nominal.coulomb, nominal.static, 0.0])
         sigma = np.array(config.prior_std) * np.array([1.0, m, 1.0, 1.0, 1.0, 1.0])
-        self._prior = np.diag(1.0 / sigma ** 2)
+        self._prior = np.diag((config.equation_noise / sigma) ** 2)
         self._info = self._prior.copy()           # sum of weighted phi phi^T, plus R
         self._vec = self._prior @ self._p0        # sum of weighted phi y, plus R p0
         self.p = self._p0.copy()

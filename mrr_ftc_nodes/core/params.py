@@ -147,8 +147,11 @@ class HealthConfig:
     prior_std: tuple = setting(
         (1.0, 0.25, 0.5, 1.0, 2.0, 1.0),
         "prior standard deviation of [K_tau, M/(I_m gamma), B, F_c, F_s, c] around the "
-        "nominal model, relative to a 1 N m equation error; resolves the K_tau/inertia "
+        "nominal model (units: -, -, N m s/rad, N m, N m, N m); resolves the K_tau/inertia "
         "ambiguity when the load is proportional to the acceleration", gt=0.0, length=6)
+    equation_noise: float = setting(
+        1.0, "expected size of the motor-equation error per sample (unmodelled coupling, "
+        "noise): weighs the prior against the data [N m]", gt=0.0)
     reversal_guard: float = setting(
         0.9, "skip updates while |filtered sign(qdot)| is below this, i.e. right after a "
         "velocity reversal where friction is not the model's sign function [-]",
