@@ -23,9 +23,15 @@ from mrr_ftc_nodes.core import params
 from mrr_ftc_nodes.core.params import ConfigError, ModuleConfig
 from mrr_ftc_nodes.core.trajectory import SineTrajectory
 from mrr_ftc_nodes.core.trajectory import from_spec as trajectory_from_spec
+from mrr_sim_bridge.physics.hardware import (
+    ActuatorSpec,
+    EncoderSpec,
+    FrictionSpec,
+    LinkSpec,
+    ModuleHardware,
+    TorqueSensorSpec,
+)
 from mrr_sim_bridge.report import RESERVED_KEYS
-from mrr_sim_bridge.physics.hardware import (ActuatorSpec, EncoderSpec, FrictionSpec, LinkSpec,
-                                             ModuleHardware, TorqueSensorSpec)
 
 MODULE_NAME_PATTERN = "^[a-z][a-z0-9_]{0,31}$"
 
