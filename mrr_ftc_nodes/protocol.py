@@ -1,0 +1,125 @@
+"""Topics, QoS profiles and message conversions shared by the module nodes and the bridge.
+
+Every module ``<m>`` lives in the namespace ``/mrr/<m>``; inside a node the names are relative
+so that namespacing and remapping work:
+
+===================  ===============================  =========================================
+topic                type                             content
+===================  ===============================  =========================================
+``encoder``          ``sensor_msgs/JointState``       ``position[0]`` q [rad], ``velocity[0]``
+                                                      qdot [rad/s]; stamp = sample time
+``torque``           ``geometry_msgs/WrenchStamped``  raw torque-sensor output in
+                                                      ``wrench.torque.z``; same stamp
+``command``          ``sensor_msgs/JointState``       ``effort[0]`` tau_c [N m, motor side];
+                                                      stamp = the measurement it answers
+``fault``            ``std_msgs/Bool``                latched fault flag (transient local)
+``residual``         ``sensor_msgs/JointState``       named values ``residual``, ``threshold``,
+                                                      ``k_hat``, ``q_d`` in ``position``
+``/diagnostics``     ``diagnostic_msgs/DiagnosticArray``  one status per module
+``/clock``           ``rosgraph_msgs/Clock``          simulated time (bridge)
+===================  ===============================  =========================================
+
+Lockstep: the bridge publishes every module's ``encoder`` and ``torque`` with the stamp of step
+k, waits for each live module's ``command`` carrying that stamp, applies the commands and steps
+the physics. The command stream carries a liveliness lease (``LIVELINESS_LEASE_S``) so that the
+bridge notices a killed module within that time instead of the 20 s DDS participant lease.
+"""
+from __future__ import annotations
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+from rclpy.duration import Duration
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
+from sensor_msgs.msg import JointState
+
+NAMESPACE_ROOT = "/mrr"
+ENCODER = "encoder"
+TORQUE = "torque"
+COMMAND = "command"
+FAULT = "fault"
+RESIDUAL = "residual"
+DIAGNOSTICS = "/diagnostics"
+RESIDUAL_FIELDS = ("residual", "threshold", "k_hat", "q_d")
+
+LIVELINESS_LEASE_S = 0.2
+MAX_MODULES = 64
+
+
+def namespace(module: str) -> str:
+    return f"{NAMESPACE_ROOT}/{module}"
+
+
+def topic(module: str, name: str) -> str:
+    """Absolute topic name of one of a module's streams (for the bridge and the tools)."""
+    return f"{namespace(module)}/{name}"
+
+
+# Lockstep streams must not lose a sample: reliable, keep-last deep enough for every module.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=MAX_MODULES,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+# The command stream also proves the module is alive (liveliness lease, see module docstring).
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=MAX_MODULES,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE,
+                         liveliness=LivelinessPolicy.AUTOMATIC,
+                         liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE_S))
+
+# Latched state: a late `topic echo` still sees the current flag.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def to_stamp(t: float) -> Time:
+    """Seconds -> builtin_interfaces/Time, rounded to the nanosecond."""
+    ns = round(t * 1e9)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def from_stamp(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def stamp_key(stamp: Time) -> int:
+    """Exact integer key of a stamp (nanoseconds), for matching samples to commands."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def encoder_msg(module: str, t: float, q: float, qdot: float) -> JointState:
+    msg = JointState()
+    msg.header.stamp = to_stamp(t)
+    msg.header.frame_id = module
+    msg.name = [module]
+    msg.position = [q]
+    msg.velocity = [qdot]
+    return msg
+
+
+def torque_msg(module: str, t: float, tau_s: float) -> WrenchStamped:
+    msg = WrenchStamped()
+    msg.header.stamp = to_stamp(t)
+    msg.header.frame_id = module
+    msg.wrench.torque.z = tau_s
+    return msg
+
+
+def command_msg(module: str, stamp: Time, tau_c: float) -> JointState:
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.header.frame_id = module
+    msg.name = [module]
+    msg.effort = [tau_c]
+    return msg
+
+
+def residual_msg(module: str, stamp: Time, residual: float, threshold: float, k_hat: float,
+                 q_d: float) -> JointState:
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.header.frame_id = module
+    msg.name = list(RESIDUAL_FIELDS)
+    msg.position = [residual, threshold, k_hat, q_d]
+    return msg
