@@ -137,6 +137,16 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def cmd_params(args) -> int:
+    from mrr_sim_bridge import scenario
+
+    scen = scenario.from_dict(_load_scenario_raw(args.file, args.set))
+    text = scenario.params_file_text(scen, f"config/scenarios/{Path(args.file).name}")
+    Path(args.out).write_text(text)
+    print(f"wrote {args.out}")
+    return 0
+
+
 def cmd_demo(args) -> int:
     out = Path(args.out)
     ns = argparse.Namespace(file="paper_sec5", out=str(out), set=[], quiet=False,
@@ -173,6 +183,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="payload variant in kg (repeatable; default 1 and 2)")
     p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
     p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("params", help="write the joint_module params file of a scenario")
+    scenario_args(p)
+    p.add_argument("--out", required=True, help="params YAML to write")
+    p.set_defaults(func=cmd_params)
 
     p = sub.add_parser("demo", help="the main job: Section V run, results in results/demo")
     p.add_argument("--out", default="results/demo", help="output folder")

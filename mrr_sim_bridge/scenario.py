@@ -335,3 +335,43 @@ def load_raw(path: str | Path) -> dict:
 def load(path: str | Path) -> Scenario:
     """Read, validate and build a scenario file."""
     return from_dict(load_raw(path))
+
+
+def _trajectory_parameters(spec: Mapping[str, Any]) -> dict:
+    kind = spec.get("type", "paper_sec5")
+    if kind == "paper_sec6":
+        return {"type": kind, "amplitude": float(spec.get("amplitude", 0.2))}
+    if kind == "sines":
+        terms = [list(t) + [0.0] * (3 - len(t)) for t in spec["terms"]]
+        return {"type": kind, "amplitudes": [float(t[0]) for t in terms],
+                "omegas": [float(t[1]) for t in terms], "phases": [float(t[2]) for t in terms],
+                "offset": float(spec.get("offset", 0.0))}
+    return {"type": kind}
+
+
+def module_parameters(scen: Scenario, name: str) -> dict:
+    """The ROS parameters of module ``name``'s node for this scenario (nested mapping).
+
+    Only settings that differ from the schema defaults are written, plus the control rate and
+    trajectory, so a params file does not restate the defaults (they live in one place)."""
+    setup = next(m for m in scen.modules if m.hardware.name == name)
+    defaults = params.flatten(params.ModuleConfig())
+    nested: dict[str, Any] = {"control_rate": float(scen.control_rate)}
+    for dotted, value in params.flatten(setup.config).items():
+        if value != defaults[dotted]:
+            group, _, key = dotted.partition(".")
+            nested.setdefault(group, {})[key] = (
+                [float(v) for v in value] if isinstance(value, tuple)
+                else float(value) if isinstance(value, float) else value)
+    nested["trajectory"] = _trajectory_parameters(setup.trajectory_spec)
+    return nested
+
+
+def params_file_text(scen: Scenario, source: str) -> str:
+    """A ROS 2 params file with one section per module node (``/mrr/<m>/joint_module``)."""
+    doc = {f"/mrr/{n}/joint_module": {"ros__parameters": module_parameters(scen, n)}
+           for n in scen.names}
+    return (f"# ROS 2 parameters of the joint_module nodes for scenario '{scen.name}'.\n"
+            f"# Generated from {source} by `mrr params`; do not edit by hand\n"
+            "# (test/unit/test_scenario.py checks it is up to date).\n"
+            + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))

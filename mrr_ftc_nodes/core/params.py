@@ -188,9 +188,11 @@ def _kind(default) -> str:
     return "float_array"
 
 
-def range_text(meta: Mapping[str, Any]) -> str:
+def range_text(meta: Mapping[str, Any], default=None) -> str:
     """Human text of a field's allowed range, e.g. '> 0' or 'one of observer'."""
     parts = []
+    if isinstance(default, bool):
+        return "true or false"
     if meta.get("choices"):
         return "one of " + ", ".join(map(str, meta["choices"]))
     for key, op in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
@@ -198,6 +200,8 @@ def range_text(meta: Mapping[str, Any]) -> str:
             parts.append(f"{op} {meta[key]:g}")
     if meta.get("length") is not None:
         parts.append(f"length {meta['length']}")
+    if isinstance(default, tuple):
+        return "a list of numbers" + (" each " + " and ".join(parts) if parts else "")
     return " and ".join(parts) if parts else "any finite value"
 
 
@@ -242,15 +246,19 @@ def check_value(path: str, value, default, meta):
     return tuple(float(_check_number(f"{path}[{i}]", v, elem_meta)) for i, v in enumerate(items))
 
 
+def _sub(path: str, name: str) -> str:
+    return f"{path}.{name}" if path else name
+
+
 def build_group(cls, values: Mapping[str, Any] | None, path: str):
     """Build one dataclass group from a mapping, validating every given field."""
     values = dict(values or {})
     known = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(known))
     if unknown:
-        raise ConfigError(f"{path}.{unknown[0]}: unknown setting (allowed: "
+        raise ConfigError(f"{_sub(path, unknown[0])}: unknown setting (allowed: "
                           f"{', '.join(sorted(known))})")
-    kwargs = {name: check_value(f"{path}.{name}", values[name], known[name].default,
+    kwargs = {name: check_value(_sub(path, name), values[name], known[name].default,
                                 known[name].metadata)
               for name in values}
     return cls(**kwargs)
@@ -262,9 +270,9 @@ def build_module_config(values: Mapping[str, Any] | None = None,
     values = dict(values or {})
     unknown = sorted(set(values) - set(GROUPS))
     if unknown:
-        raise ConfigError(f"{path}.{unknown[0]}: unknown block (allowed: "
+        raise ConfigError(f"{_sub(path, unknown[0])}: unknown block (allowed: "
                           f"{', '.join(GROUPS)})")
-    config = ModuleConfig(**{name: build_group(cls, values.get(name), f"{path}.{name}")
+    config = ModuleConfig(**{name: build_group(cls, values.get(name), _sub(path, name))
                              for name, cls in GROUPS.items()})
     _cross_check(config, path)
     return config
@@ -274,10 +282,12 @@ def _cross_check(config: ModuleConfig, path: str) -> None:
     ctrl = config.controller
     for i, (lo, hi) in enumerate(zip(ctrl.theta_min, ctrl.theta_max, strict=True)):
         if lo > hi:
-            raise ConfigError(f"{path}.controller.theta_min[{i}]: must be <= theta_max[{i}] "
+            raise ConfigError(f"{_sub(path, 'controller')}.theta_min[{i}]: must be <= "
+                              f"theta_max[{i}] "
                               f"({hi:g}), got {lo:g}")
     if ctrl.theta_initial and len(ctrl.theta_initial) != 6:
-        raise ConfigError(f"{path}.controller.theta_initial: expected 0 or 6 numbers, got "
+        raise ConfigError(f"{_sub(path, 'controller')}.theta_initial: expected 0 or 6 numbers, "
+                          f"got "
                           f"{len(ctrl.theta_initial)}")
 
 

@@ -1,0 +1,35 @@
+# ROS 2 parameters of the joint_module nodes for scenario 'paper_sec5'.
+# Generated from config/scenarios/paper_sec5.yaml by `mrr params`; do not edit by hand
+# (test/unit/test_scenario.py checks it is up to date).
+/mrr/m1/joint_module:
+  ros__parameters:
+    control_rate: 1000.0
+    detector: {threshold: 0.00914692}
+    trajectory:
+      type: sines
+      amplitudes: [1.0, -0.5]
+      omegas: [1.0, 2.0]
+      phases: [0.0, 0.0]
+      offset: 0.0
+/mrr/m2/joint_module:
+  ros__parameters:
+    control_rate: 1000.0
+    nominal: {rotor_inertia: 0.2}
+    detector: {threshold: 0.0196247}
+    trajectory:
+      type: sines
+      amplitudes: [1.0, -0.5]
+      omegas: [1.0, 2.0]
+      phases: [0.0, 0.0]
+      offset: 0.0
+/mrr/m3/joint_module:
+  ros__parameters:
+    control_rate: 1000.0
+    nominal: {rotor_inertia: 0.1}
+    detector: {threshold: 0.0334942}
+    trajectory:
+      type: sines
+      amplitudes: [1.0, -0.5]
+      omegas: [1.0, 2.0]
+      phases: [0.0, 0.0]
+      offset: 0.0

@@ -1,0 +1,132 @@
+"""The joint_module node in-process: its interface, its parameters, one closed step."""
+from pathlib import Path
+
+import pytest
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+
+from mrr_ftc_nodes import protocol
+from mrr_ftc_nodes.core import params
+from mrr_ftc_nodes.core.params import ConfigError
+from mrr_ftc_nodes.joint_module_node import NODE_PARAMS, JointModuleNode
+from test.rosutil import ros_context, spin_until
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_subscribes_only_to_its_own_topics_and_clock():
+    with ros_context() as (ctx, ex):
+        node = JointModuleNode("m2", context=ctx,
+                               parameter_overrides=[Parameter("use_sim_time", value=True)])
+        try:
+            subs = {name for name, _ in node.get_subscriber_names_and_types_by_node(
+                "joint_module", "/mrr/m2")}
+            assert subs == {"/mrr/m2/encoder", "/mrr/m2/torque", "/clock"}
+            pubs = {name for name, _ in node.get_publisher_names_and_types_by_node(
+                "joint_module", "/mrr/m2")}
+            assert {"/mrr/m2/command", "/mrr/m2/fault", "/mrr/m2/residual",
+                    "/diagnostics"} <= pubs
+            assert not [p for p in pubs if p.startswith("/mrr/") and "/m2/" not in p]
+        finally:
+            node.destroy_node()
+
+
+def test_declared_parameters_equal_the_schema():
+    with ros_context() as (ctx, _):
+        node = JointModuleNode("m1", context=ctx)
+        try:
+            declared = set(node._parameters) - {"use_sim_time", "start_type_description_service"}
+            schema = {name for name, _, _ in params.parameter_specs()}
+            assert declared == schema | set(NODE_PARAMS) | {"module"}
+            desc = node.describe_parameter("controller.k_d")
+            assert "K_D" in desc.description and desc.floating_point_range[0].from_value == 0.0
+        finally:
+            node.destroy_node()
+
+
+@pytest.mark.parametrize("override, message", [
+    (Parameter("controller.k_d", value=-1.0), "controller.k_d: must be >= 0, got -1.0"),
+    (Parameter("observer.k1", value=0.0), "observer.k1: must be > 0, got 0.0"),
+    (Parameter("controller.adaptation_rates", value=[1.0]),
+     "controller.adaptation_rates: expected 6 numbers"),
+    (Parameter("trajectory.type", value="ramp"), "trajectory.type: must be one of"),
+])
+def test_invalid_parameters_are_refused_at_start_up(override, message):
+    with ros_context() as (ctx, _):
+        with pytest.raises(ConfigError, match=message.replace("[", r"\[")):
+            JointModuleNode("m1", context=ctx, parameter_overrides=[override])
+
+
+def test_params_file_of_the_paper_is_loaded():
+    args = ["--ros-args", "--params-file", str(ROOT / "config/params/paper_sec6.yaml")]
+    with ros_context(args) as (ctx, _):
+        node = JointModuleNode("m1", context=ctx)
+        try:
+            assert node.get_parameter("controller.lam").value == 40.0
+            assert node.core.config.observer.k2 == 20.0
+            assert node.core.trajectory(1.0) != (0.0, 0.0, 0.0)
+        finally:
+            node.destroy_node()
+
+
+def test_answers_each_measurement_with_a_command_of_the_same_stamp_and_latches_fault():
+    with ros_context() as (ctx, ex):
+        node = JointModuleNode("m1", context=ctx, parameter_overrides=[
+            Parameter("detector.threshold", value=0.05),
+            Parameter("detector.arm_delay", value=0.0)])
+        probe = rclpy_node(ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        commands, faults = [], []
+        probe.create_subscription(JointState, "/mrr/m1/command", commands.append,
+                                  protocol.COMMAND_QOS)
+        probe.create_subscription(Bool, "/mrr/m1/fault", faults.append, protocol.LATCHED_QOS)
+        enc = probe.create_publisher(JointState, "/mrr/m1/encoder", protocol.STREAM_QOS)
+        tor = probe.create_publisher(WrenchStamped, "/mrr/m1/torque", protocol.STREAM_QOS)
+        try:
+            assert spin_until(ex, lambda: enc.get_subscription_count() == 1
+                              and tor.get_subscription_count() == 1 and faults)
+            assert faults[-1].data is False          # latched state seen by a late joiner
+            for k, (qdot, tau_s) in enumerate([(0.0, 0.0), (0.0, 0.0), (5.0, 0.0)]):
+                t = 0.001 * k
+                tor.publish(protocol.torque_msg("m1", t, tau_s))   # order must not matter
+                enc.publish(protocol.encoder_msg("m1", t, 0.0, qdot))
+                assert spin_until(ex, lambda n=k: len(commands) == n + 1)
+                assert protocol.stamp_key(commands[-1].header.stamp) == \
+                    protocol.stamp_key(protocol.to_stamp(t))
+            assert spin_until(ex, lambda: faults and faults[-1].data is True)
+        finally:
+            probe.destroy_node()
+            node.destroy_node()
+
+
+def test_rejects_parameter_change_out_of_range_at_run_time():
+    with ros_context() as (ctx, ex):
+        node = JointModuleNode("m1", context=ctx)
+        probe = rclpy_node(ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        client = probe.create_client(SetParameters, "/mrr/m1/joint_module/set_parameters")
+        try:
+            assert spin_until(ex, client.service_is_ready)
+            future = client.call_async(SetParameters.Request(parameters=[
+                Parameter("detector.threshold", value=-1.0).to_parameter_msg()]))
+            assert spin_until(ex, future.done)
+            result = future.result().results[0]
+            assert not result.successful and "detector.threshold" in result.reason
+            future = client.call_async(SetParameters.Request(parameters=[
+                Parameter("detector.threshold", value=0.5).to_parameter_msg()]))
+            assert spin_until(ex, future.done) and future.result().results[0].successful
+            assert node.core.detector.threshold == 0.5
+        finally:
+            probe.destroy_node()
+            node.destroy_node()
+
+
+def rclpy_node(ctx):
+    from rclpy.node import Node
+
+    return Node("probe", context=ctx)

@@ -1,0 +1,37 @@
+"""Helpers for tests that run ROS nodes: a private context, spinning until a predicate holds.
+
+No sleeps as synchronisation: `spin_until` spins the executor until the predicate is true or
+a deadline passes, and says which.
+"""
+from __future__ import annotations
+
+import contextlib
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+
+@contextlib.contextmanager
+def ros_context(args: list[str] | None = None):
+    """A fresh rclpy context (signal handlers off) and an executor bound to it."""
+    context = Context()
+    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        yield context, executor
+    finally:
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor, predicate, timeout: float = 10.0, step: float = 0.01) -> bool:
+    """Spin until ``predicate()`` is true (True) or ``timeout`` seconds pass (False)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=step)
+    return predicate()
