@@ -1,0 +1,28 @@
+"""The mrr command: user errors are one line and exit status 2, overrides work."""
+import pytest
+
+from mrr_ftc_nodes import cli
+from mrr_ftc_nodes.core.params import ConfigError
+
+
+def test_missing_file_is_a_one_line_error(tmp_path, capsys):
+    assert cli.main(["scenario", str(tmp_path / "nope.yaml"), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mrr: error: ") and "no such file" in err and "Traceback" not in err
+
+
+def test_bad_override_value_names_the_field(tmp_path, capsys):
+    code = cli.main(["scenario", "paper_sec5", "--out", str(tmp_path), "--set",
+                     "modules.*.observer.k1=-2"])
+    assert code == 2
+    assert "modules[0].observer.k1" in capsys.readouterr().err
+
+
+def test_apply_overrides_on_lists_and_removal():
+    raw = {"a": 1, "modules": [{"x": {}}, {"x": {}}]}
+    cli.apply_overrides(raw, ["modules.*.x.y=2", "modules.1.x.z=[1, 2]", "a=null"])
+    assert raw == {"modules": [{"x": {"y": 2}}, {"x": {"y": 2, "z": [1, 2]}}]}
+    with pytest.raises(ConfigError, match="expected KEY=VALUE"):
+        cli.apply_overrides(raw, ["novalue"])
+    with pytest.raises(ConfigError, match="no list item '7'"):
+        cli.apply_overrides(raw, ["modules.7.x=1"])

@@ -1,0 +1,84 @@
+"""Scenario files: the shipped ones load, errors name the field, params files are current."""
+from pathlib import Path
+
+import pytest
+
+from mrr_ftc_nodes.core.params import ConfigError
+from mrr_sim_bridge import scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIOS = sorted((ROOT / "config/scenarios").glob("paper_*[0-9].yaml"))
+
+
+def base():
+    return scenario.load_raw(ROOT / "config/scenarios/paper_sec5.yaml")
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_shipped_scenarios_load(path):
+    scen = scenario.load(path)
+    assert scen.modules and scen.duration > 0
+    assert all(m.config.detector.threshold > 0 for m in scen.modules)
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_shipped_params_files_are_generated_from_the_scenarios(path):
+    scen = scenario.load(path)
+    shipped = (ROOT / "config/params" / path.name).read_text()
+    assert shipped == scenario.params_file_text(scen, f"config/scenarios/{path.name}")
+
+
+def test_thresholds_file_replaces_inline_thresholds():
+    scen = scenario.load(ROOT / "config/scenarios/paper_sec5.yaml")
+    inline = scenario.from_dict({k: v for k, v in base().items() if k != "thresholds_file"})
+    assert [m.config.detector.threshold for m in inline.modules] == [0.01, 0.02, 0.02]
+    assert [m.config.detector.threshold for m in scen.modules] != [0.01, 0.02, 0.02]
+
+
+def edit(path, value):
+    raw = base()
+    raw.pop("thresholds_file")
+    target = raw
+    *head, last = path
+    for key in head:
+        target = target[key]
+    if value is KeyError:
+        del target[last]
+    else:
+        target[last] = value
+    return raw
+
+
+@pytest.mark.parametrize("path, value, message", [
+    (("modules", 0, "link", "mass"), -1.0, "modules[0].link.mass: -1.0 is less than or equal"),
+    (("modules", 1, "actuator", "gear_ratio"), 0.5, "modules[1].actuator.gear_ratio: 0.5 is "
+                                                    "less than the minimum of 1"),
+    (("modules", 0, "controller"), {"k_d": -3}, "modules[0].controller.k_d: -3 is less than"),
+    (("modules", 0, "colour"), "red", "modules[0]: Additional properties are not allowed"),
+    (("duration",), KeyError, "(top level): 'duration' is a required property"),
+    (("physics_rate",), 1500, "physics_rate: must be an integer multiple of control_rate"),
+    (("events",), [{"t": 1.0, "module": "m9", "actuator_effectiveness": 0.5}],
+     "events[0].module: must be one of m1, m2, m3"),
+    (("events",), [{"t": 1.0, "module": "m1", "actuator_effectiveness": 1.5}],
+     "events[0].actuator_effectiveness: 1.5 is greater than the maximum of 1"),
+    (("events",), [{"t": 1.0, "module": "m1"}], "events[0]: an event needs either"),
+    (("modules", 1, "name"), "m1", "modules[1].name: module names must be unique"),
+    (("modules", 0, "link", "com"), 2.0, "modules[0].link.com: must be <= link.length"),
+    (("modules", 0, "trajectory"), {"type": "sines"}, "modules[0].trajectory.terms: required"),
+], ids=lambda v: str(v)[:30])
+def test_invalid_scenarios_name_the_field_and_rule(path, value, message):
+    with pytest.raises(ConfigError) as err:
+        scenario.from_dict(edit(path, value))
+    assert message in str(err.value)
+
+
+def test_unreadable_and_non_mapping_files(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read scenario file"):
+        scenario.load(tmp_path / "missing.yaml")
+    bad = tmp_path / "list.yaml"
+    bad.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="a scenario must be a mapping"):
+        scenario.load(bad)
+    bad.write_text("name: [unclosed\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        scenario.load(bad)
