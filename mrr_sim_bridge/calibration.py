@@ -15,6 +15,7 @@ a smaller one trades false alarms for latency.
 from __future__ import annotations
 
 import copy
+import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,6 +78,14 @@ def _max_residuals(variant: Variant) -> dict[str, float]:
     return out
 
 
+def round_up(x: float, digits: int = 6) -> float:
+    """``x`` rounded up to ``digits`` significant digits (a threshold must not shrink)."""
+    if x <= 0.0:
+        return x
+    scale = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
+    return float(f"{math.ceil(x / scale) * scale:.{digits}g}")
+
+
 def calibrate(raw: dict, *, margin: float = DEFAULT_MARGIN, workers: int = 2,
               **variant_options) -> dict:
     """Run the variants and return the calibration record (thresholds included)."""
@@ -94,8 +103,7 @@ def calibrate(raw: dict, *, margin: float = DEFAULT_MARGIN, workers: int = 2,
         "margin": margin,
         "variants": [v.name for v in runs],
         "max_fault_free_residual_rad_s": per_module,
-        "thresholds": {n: float(f"{margin * max(per_module[n].values()):.6g}")
-                       for n in names},
+        "thresholds": {n: round_up(margin * max(per_module[n].values())) for n in names},
     }
 
 

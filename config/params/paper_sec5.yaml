@@ -4,7 +4,7 @@
 /mrr/m1/joint_module:
   ros__parameters:
     control_rate: 1000.0
-    detector: {threshold: 0.00914692}
+    detector: {threshold: 0.00914329}
     trajectory:
       type: sines
       amplitudes: [1.0, -0.5]
@@ -26,7 +26,7 @@
   ros__parameters:
     control_rate: 1000.0
     nominal: {rotor_inertia: 0.1}
-    detector: {threshold: 0.0334942}
+    detector: {threshold: 0.0334914}
     trajectory:
       type: sines
       amplitudes: [1.0, -0.5]

@@ -30,4 +30,4 @@ max_fault_free_residual_rad_s:
 thresholds:
   m1: 0.00954246
   m2: 0.021615
-  m3: 0.0349348
+  m3: 0.0349349

@@ -16,4 +16,4 @@ max_fault_free_residual_rad_s:
     payload_0.5kg: 0.06268451856970707
     payload_1kg: 0.06268451856970707
 thresholds:
-  m1: 0.0989035
+  m1: 0.0989036
