@@ -32,7 +32,7 @@ Discretisation choices (the paper gives the continuous law only):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from mrr_ftc_nodes.core.params import ControllerConfig, NominalModel
 
@@ -52,8 +52,7 @@ def nominal_theta(nominal: NominalModel) -> tuple[float, ...]:
             nominal.sensor_gain / g, nominal.sensor_offset / g)
 
 
-@dataclass(frozen=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """One control step: the motor command and the signals behind it."""
 
     tau_c: float

@@ -14,7 +14,7 @@ rejected sample so the gap cannot show up as a residual spike.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from mrr_ftc_nodes.core.controller import AdaptiveController
 from mrr_ftc_nodes.core.detector import FaultDetector
@@ -27,9 +27,8 @@ OK = "ok"
 INVALID_INPUT = "invalid_input"
 
 
-@dataclass(frozen=True)
-class ModuleOutput:
-    """What one step of a module produces."""
+class ModuleOutput(NamedTuple):
+    """What one step of a module produces (a named tuple: cheap to build every step)."""
 
     tau_c: float
     residual: float

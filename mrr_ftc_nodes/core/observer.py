@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 
-from mrr_ftc_nodes.core.controller import boundary_sat
 from mrr_ftc_nodes.core.params import NominalModel, ObserverConfig
 
 
@@ -63,24 +62,31 @@ class VelocityObserver:
             self.reset(qdot, tau_s)
             return 0.0
         c, n = self.config, self.nominal
-        inv_m, gamma = self._inv_m, n.gear_ratio
-        k1, k2, width = c.k1, c.k2, c.sign_width
-        rho_f, eps0 = c.rho_f, c.epsilon0
+        inv_m, inv_gamma = self._inv_m, 1.0 / n.gear_ratio
+        k1, k2 = c.k1, c.k2
+        inv_width = 1.0 / c.sign_width if c.sign_width > 0.0 else math.inf
+        inv_eps0, rho_f_m = 1.0 / c.epsilon0, c.rho_f * inv_m
+        viscous, coulomb, static, stribeck = n.viscous, n.coulomb, n.static, n.stribeck
         steps = c.substeps
         h = dt / steps
-        qdot0, dqdot = self._qdot, qdot - self._qdot
-        tau_j0, dtau_j = self._tau_j, tau_j - self._tau_j
+        dw = (qdot - self._qdot) / steps
+        dtj = (tau_j - self._tau_j) / steps
+        w = self._qdot + 0.5 * dw                  # midpoint of the first sub-step
+        tj = self._tau_j + 0.5 * dtj
         v = self.v
-        for k in range(1, steps + 1):
-            frac = (k - 0.5) / steps             # midpoint of the sub-step
-            w = qdot0 + frac * dqdot
-            tj = tau_j0 + frac * dtau_j
-            s = (w > 0.0) - (w < 0.0)            # eq. (5)
-            friction = n.viscous * w + (n.coulomb + n.static * math.exp(-n.stribeck * w * w)) * s
-            e = v - w                            # eq. (34)
-            u_f = -rho_f * boundary_sat(e, eps0)                     # eq. (38)
-            l_dot = k1 * e + k2 * boundary_sat(e, width) - u_f * inv_m   # eq. (37)
-            v += h * (inv_m * (tau_c_applied - tj / gamma - friction) - l_dot)  # eqs. (35, 36)
+        for _ in range(steps):
+            s = (w > 0.0) - (w < 0.0)              # eq. (5)
+            friction = viscous * w + (coulomb + static * math.exp(-stribeck * w * w)) * s
+            e = v - w                              # eq. (34)
+            x = e * inv_eps0
+            sat_f = 1.0 if x > 1.0 else -1.0 if x < -1.0 else x
+            x = e * inv_width if e else 0.0
+            sat_e = 1.0 if x > 1.0 else -1.0 if x < -1.0 else x
+            # eqs. (35)-(38): v' = model - L', L' = K1 e + K2 sat(e) - U_F/M, U_F = -rho_F sat
+            v += h * (inv_m * (tau_c_applied - tj * inv_gamma - friction)
+                      - k1 * e - k2 * sat_e - rho_f_m * sat_f)
+            w += dw
+            tj += dtj
         self.v = v
         self._qdot = qdot
         self._tau_j = tau_j

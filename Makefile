@@ -1,0 +1,40 @@
+# One entry point per job. Both create .venv if it is missing and install the project into it
+# (non-editable: `pip install -e .` would not install the ament index marker and package.xml).
+# Every ROS process stays on loopback and gets a domain of its own for this run.
+VENV        ?= .venv
+PYTHON      ?= python3
+BIN         := $(VENV)/bin
+STAMP       := $(VENV)/.mrr_ftc-installed
+SOURCES     := setup.py setup.cfg package.xml requirements.txt resource/mrr_ftc \
+               $(shell find mrr_ftc_nodes mrr_sim_bridge config -type f -not -name '*.pyc' 2>/dev/null)
+
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export AMENT_PREFIX_PATH := $(abspath $(VENV))
+ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 90 + 1 )))
+export ROS_DOMAIN_ID
+
+.PHONY: demo test lint bench install clean
+
+install: $(STAMP)
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade "pip>=23.2"
+
+$(STAMP): $(BIN)/python $(SOURCES)
+	$(BIN)/pip install --quiet -r requirements.txt
+	$(BIN)/pip install --quiet --no-deps --force-reinstall .
+	touch $@
+
+demo: $(STAMP)
+	$(BIN)/mrr demo
+
+test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python bench/bench_offline.py
+
+clean:
+	rm -rf $(VENV) build install log results *.egg-info
