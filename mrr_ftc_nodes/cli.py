@@ -1,8 +1,15 @@
-"""The ``mrr`` command: what ``ros2 run``/``ros2 launch`` would give on a full install, plus
-the offline tools.
+"""The ``mrr`` command: what ``ros2 run``/``ros2 topic``/``ros2 node`` would give on a full
+install, plus the offline tools.
 
+    mrr module NAME [--params-file F]    run one joint_module node (ros2 run mrr_ftc joint_module)
+    mrr bridge [--scenario F]            run the sim_bridge node (ros2 run mrr_ftc sim_bridge)
+    mrr topic list | echo TOPIC [--count N]
+    mrr node list
+    mrr fault MODULE K                   set a module's actuator effectiveness in the bridge
+    mrr payload KG                       set the tip payload in the bridge
     mrr scenario FILE.yaml --out DIR     run a scenario offline (no ROS), write results
     mrr calibrate FILE.yaml --out FILE   detector thresholds from fault-free variants
+    mrr params FILE.yaml --out FILE      joint_module params file of a scenario
     mrr demo                             the main job (see README)
 
 User errors (bad files, bad values) print one line naming the field and exit with status 2;
@@ -17,6 +24,8 @@ from pathlib import Path
 import yaml
 
 from mrr_ftc_nodes.core.params import ConfigError
+
+BRIDGE_NODE = "/mrr/sim_bridge"
 
 
 def _package_share() -> Path:
@@ -147,11 +156,122 @@ def cmd_params(args) -> int:
     return 0
 
 
+def cmd_module(args, ros_args) -> int:
+    from mrr_ftc_nodes import joint_module_node
+
+    argv = ["--ros-args", "-p", f"module:={args.name}"]
+    if args.params_file:
+        argv += ["--params-file", str(resolve_config(args.params_file))]
+    if args.sim_time:
+        argv += ["-p", "use_sim_time:=true"]
+    return joint_module_node.main(argv + ros_args)
+
+
+def cmd_bridge(args, ros_args) -> int:
+    from mrr_sim_bridge import bridge_node
+
+    argv = ["--ros-args", "-p", f"scenario:={resolve_config(args.scenario).resolve()}"]
+    if args.mode:
+        argv += ["-p", f"mode:={args.mode}"]
+    if args.policy:
+        argv += ["-p", f"detach_policy:={args.policy}"]
+    return bridge_node.main(argv + ros_args)
+
+
+def _with_node(fn):
+    import os
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+
+    rclpy.init()
+    node = Node(f"mrr_cli_{os.getpid()}")
+    try:
+        return fn(node)
+    except (LookupError, TimeoutError) as exc:
+        print(f"mrr: error: {exc}", file=sys.stderr)
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def cmd_topic(args, _ros_args) -> int:
+    from mrr_ftc_nodes import tools
+
+    def run(node):
+        if args.action == "list":
+            for line in tools.topic_list(node, args.wait, with_types=args.show_types):
+                print(line)
+            return 0
+        if not args.topic:
+            raise ConfigError("topic echo: give a TOPIC, e.g. /mrr/m1/fault")
+        tools.echo(node, args.topic, args.count, wait=max(args.wait, 10.0))
+        return 0
+
+    return _with_node(run)
+
+
+def cmd_node(args, _ros_args) -> int:
+    from mrr_ftc_nodes import tools
+
+    def run(node):
+        for name in tools.node_list(node, args.wait):
+            print(name)
+        return 0
+
+    return _with_node(run)
+
+
+def _set_bridge(values: dict) -> int:
+    from mrr_ftc_nodes import tools
+
+    def run(node):
+        results = tools.set_parameters(node, BRIDGE_NODE, values)
+        failed = [r.reason for r in results if not r.successful]
+        for reason in failed:
+            print(f"mrr: error: refused by {BRIDGE_NODE}: {reason}", file=sys.stderr)
+        if not failed:
+            print(", ".join(f"{k} = {v:g}" for k, v in values.items()) + f" set on {BRIDGE_NODE}")
+        return 2 if failed else 0
+
+    return _with_node(run)
+
+
+def cmd_fault(args, _ros_args) -> int:
+    if not 0.0 <= args.effectiveness <= 1.0:
+        raise ConfigError(f"effectiveness: must be in [0, 1], got {args.effectiveness:g}")
+    return _set_bridge({f"fault.{args.module}": float(args.effectiveness)})
+
+
+def cmd_payload(args, _ros_args) -> int:
+    if not args.mass >= 0.0:
+        raise ConfigError(f"mass: must be >= 0 kg, got {args.mass:g}")
+    return _set_bridge({"payload_mass": float(args.mass)})
+
+
 def cmd_demo(args) -> int:
-    out = Path(args.out)
-    ns = argparse.Namespace(file="paper_sec5", out=str(out), set=[], quiet=False,
-                            no_plots=False, csv_rate=200.0)
-    return cmd_scenario(ns)
+    if args.offline:
+        ns = argparse.Namespace(file="paper_sec5", out=args.out, set=[], quiet=False,
+                                no_plots=False, csv_rate=200.0)
+        return cmd_scenario(ns)
+    from mrr_ftc_nodes import demo
+
+    plan = demo.DemoPlan(scenario=resolve_config("paper_sec5").resolve(),
+                         params_file=resolve_config("params/paper_sec5.yaml").resolve(),
+                         kill_at=args.kill_at, restart_at=args.restart_at, policy=args.policy)
+    result = demo.run_demo(plan, Path(args.out))
+    m = result.metrics
+    print(f"\n{m['scenario']}: {m['duration_s']:g} s simulated in lockstep with one process "
+          f"per module in {m['wall_time_s']:.0f} s; {plan.kill_module} killed at "
+          f"{plan.kill_at:g} s, restarted at {plan.restart_at:g} s")
+    print_summary(m, [n for n in m if isinstance(m[n], dict) and "false_alarms" in m[n]])
+    for p in result.paths:
+        print(f"wrote {p}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -184,23 +304,70 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
     p.set_defaults(func=cmd_calibrate)
 
+    p = sub.add_parser("module", help="run one joint_module node")
+    p.add_argument("name", help="module name, e.g. m2 (node /mrr/m2/joint_module)")
+    p.add_argument("--params-file", help="ROS params file (path or name under config/)")
+    p.add_argument("--sim-time", action="store_true", help="use_sim_time:=true")
+    p.set_defaults(func=cmd_module, ros=True)
+
+    p = sub.add_parser("bridge", help="run the sim_bridge node")
+    p.add_argument("--scenario", default="paper_sec5", help="scenario (default paper_sec5)")
+    p.add_argument("--mode", choices=("lockstep", "realtime"))
+    p.add_argument("--policy", choices=("brake", "limp", "detach"),
+                   help="what a module whose node dies becomes")
+    p.set_defaults(func=cmd_bridge, ros=True)
+
+    p = sub.add_parser("topic", help="list topics or echo one")
+    p.add_argument("action", choices=("list", "echo"))
+    p.add_argument("topic", nargs="?")
+    p.add_argument("--count", type=int, default=0, help="stop after N messages (echo)")
+    p.add_argument("--wait", type=float, default=1.5, help="discovery time in s")
+    p.add_argument("-t", "--show-types", action="store_true", help="list: with types")
+    p.set_defaults(func=cmd_topic, ros=True)
+
+    p = sub.add_parser("node", help="list nodes")
+    p.add_argument("action", choices=("list",))
+    p.add_argument("--wait", type=float, default=1.5, help="discovery time in s")
+    p.set_defaults(func=cmd_node, ros=True)
+
+    p = sub.add_parser("fault", help="set a module's actuator effectiveness in the bridge")
+    p.add_argument("module")
+    p.add_argument("effectiveness", type=float, help="K_tau in [0, 1]")
+    p.set_defaults(func=cmd_fault, ros=True)
+
+    p = sub.add_parser("payload", help="set the tip payload in the bridge")
+    p.add_argument("mass", type=float, help="kg")
+    p.set_defaults(func=cmd_payload, ros=True)
+
     p = sub.add_parser("params", help="write the joint_module params file of a scenario")
     scenario_args(p)
     p.add_argument("--out", required=True, help="params YAML to write")
     p.set_defaults(func=cmd_params)
 
-    p = sub.add_parser("demo", help="the main job: Section V run, results in results/demo")
+    p = sub.add_parser("demo", help="the main job: Section V with one ROS process per module,"
+                                    " m3 killed and restarted; results in results/demo")
     p.add_argument("--out", default="results/demo", help="output folder")
+    p.add_argument("--kill-at", type=float, default=25.0, help="SIGKILL m3 at (sim s)")
+    p.add_argument("--restart-at", type=float, default=30.0, help="restart m3 at (sim s)")
+    p.add_argument("--policy", choices=("brake", "limp", "detach"), default="brake")
+    p.add_argument("--offline", action="store_true", help="the same scenario without ROS")
     p.set_defaults(func=cmd_demo)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []
+    if "--ros-args" in argv:                      # passed through to the node untouched
+        cut = argv.index("--ros-args")
+        argv, ros_args = argv[:cut], argv[cut:]
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "payload", ()) is None:
         args.payload = [1.0, 2.0]
     try:
+        if getattr(args, "ros", False):
+            return args.func(args, ros_args)
         return args.func(args)
     except ConfigError as exc:
         print(f"mrr: error: {exc}", file=sys.stderr)

@@ -241,8 +241,10 @@ class JointModuleNode(Node):
         self._cmd_pub.publish(protocol.command_msg(self.module, stamp, tau))
         if out is not None and out.state == OK:
             self._residual_pub.publish(protocol.residual_msg(
-                self.module, stamp, out.residual, self.core.detector.threshold, out.k_hat,
-                out.q_d))
+                self.module, stamp, residual=out.residual,
+                threshold=self.core.detector.threshold, k_hat=out.k_hat, q_d=out.q_d,
+                q=enc.position[0], tau_c=out.tau_c, tau_s=torque.wrench.torque.z,
+                fault=float(out.fault)))
         changed_state = bool(reason) != bool(self._last_reason)
         if reason:
             self.rejected += 1

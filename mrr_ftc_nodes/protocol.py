@@ -13,8 +13,9 @@ topic                type                             content
 ``command``          ``sensor_msgs/JointState``       ``effort[0]`` tau_c [N m, motor side];
                                                       stamp = the measurement it answers
 ``fault``            ``std_msgs/Bool``                latched fault flag (transient local)
-``residual``         ``sensor_msgs/JointState``       named values ``residual``, ``threshold``,
-                                                      ``k_hat``, ``q_d`` in ``position``
+``residual``         ``sensor_msgs/JointState``       the module's view of the step for plots
+                                                      and records: named values (see
+                                                      ``RESIDUAL_FIELDS``) in ``position``
 ``/diagnostics``     ``diagnostic_msgs/DiagnosticArray``  one status per module
 ``/clock``           ``rosgraph_msgs/Clock``          simulated time (bridge)
 ===================  ===============================  =========================================
@@ -45,7 +46,7 @@ COMMAND = "command"
 FAULT = "fault"
 RESIDUAL = "residual"
 DIAGNOSTICS = "/diagnostics"
-RESIDUAL_FIELDS = ("residual", "threshold", "k_hat", "q_d")
+RESIDUAL_FIELDS = ("residual", "threshold", "k_hat", "q_d", "q", "tau_c", "tau_s", "fault")
 
 LIVELINESS_LEASE_S = 0.2
 MAX_MODULES = 64
@@ -120,11 +121,15 @@ def command_msg(module: str, stamp: Time, tau_c: float) -> JointState:
     return msg
 
 
-def residual_msg(module: str, stamp: Time, residual: float, threshold: float, k_hat: float,
-                 q_d: float) -> JointState:
+def residual_msg(module: str, stamp: Time, **values: float) -> JointState:
+    """The ``residual`` message: every field of ``RESIDUAL_FIELDS``, by keyword."""
     msg = JointState()
     msg.header.stamp = stamp
     msg.header.frame_id = module
     msg.name = list(RESIDUAL_FIELDS)
-    msg.position = [residual, threshold, k_hat, q_d]
+    msg.position = [float(values[k]) for k in RESIDUAL_FIELDS]
     return msg
+
+
+def residual_values(msg: JointState) -> dict[str, float]:
+    return dict(zip(msg.name, msg.position, strict=False))

@@ -1,0 +1,186 @@
+"""The demo (``mrr demo``, ``make demo``): the Section V set-up as separate ROS processes.
+
+One sim_bridge process (lockstep) and one joint_module process per module. Faults at 7 s and
+15 s come from the scenario's events. At 25 s of simulated time the ``m3`` process is killed
+with SIGKILL (the bridge notices through the liveliness lease and brakes the joint); at 30 s
+it is started again and re-attached. Fault flags are printed live as they change, in the
+form ``mrr topic echo`` prints them. At the end the modules' recorded view of the run is
+written as ``metrics.json``, ``timeseries.csv`` and plots into the output folder.
+
+Every process runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the caller's
+``ROS_DOMAIN_ID`` (a fresh one is chosen if none is set); the demo ends only the processes it
+started, by PID.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Bool
+
+from mrr_ftc_nodes import protocol
+from mrr_ftc_nodes.recorder import StepRecorder
+from mrr_ftc_nodes.tools import message_to_yaml
+from mrr_sim_bridge import report, runner
+from mrr_sim_bridge import scenario as scenario_mod
+
+
+@dataclass
+class DemoPlan:
+    """What the demo does and when (simulated seconds)."""
+
+    scenario: Path
+    params_file: Path
+    kill_module: str = "m3"
+    kill_at: float = 25.0
+    restart_at: float = 30.0
+    policy: str = "brake"
+    timeout_s: float = 170.0          # wall clock; the run itself takes about 1.5 min here
+
+
+@dataclass
+class DemoResult:
+    metrics: dict
+    paths: list[Path]
+    kill_wall: float | None = None
+    restart_wall: float | None = None
+    fault_lines: list[str] = field(default_factory=list)
+
+
+def ros_env() -> dict:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 90))
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def module_command(name: str, params_file: Path) -> list[str]:
+    return [sys.executable, "-m", "mrr_ftc_nodes.joint_module_node", "--ros-args",
+            "-p", f"module:={name}", "--params-file", str(params_file),
+            "-p", "use_sim_time:=true", "--log-level", "warn"]
+
+
+def bridge_command(scenario: Path, policy: str) -> list[str]:
+    return [sys.executable, "-m", "mrr_sim_bridge.bridge_node", "--ros-args",
+            "-p", f"scenario:={scenario}", "-p", "mode:=lockstep",
+            "-p", f"detach_policy:={policy}"]
+
+
+class DemoMonitor(Node):
+    """Watches /clock, prints fault flags as they change, records the residual streams."""
+
+    def __init__(self, modules, out=sys.stdout):
+        super().__init__("mrr_demo")
+        self.sim_time = 0.0
+        self.out = out
+        self.lines: list[str] = []
+        self.recorder = StepRecorder(self, modules)
+        self.create_subscription(Clock, "/clock", self._on_clock, 10)
+        self._flags: dict[str, bool] = {}
+        for name in modules:
+            self.create_subscription(Bool, protocol.topic(name, protocol.FAULT),
+                                     lambda msg, n=name: self._on_fault(n, msg),
+                                     protocol.LATCHED_QOS)
+
+    def _on_clock(self, msg: Clock) -> None:
+        self.sim_time = protocol.from_stamp(msg.clock)
+
+    def _on_fault(self, module: str, msg: Bool) -> None:
+        if self._flags.get(module) == msg.data:
+            return                      # heartbeat of an unchanged flag
+        self._flags[module] = msg.data
+        line = (f"[sim t = {self.sim_time:7.3f} s] {protocol.topic(module, protocol.FAULT)}\n"
+                f"{message_to_yaml(msg)}---")
+        self.lines.append(line)
+        print(line, file=self.out, flush=True)
+
+    def say(self, text: str) -> None:
+        print(f"[sim t = {self.sim_time:7.3f} s] {text}", file=self.out, flush=True)
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
+    scen = scenario_mod.load(plan.scenario)
+    env = ros_env()
+    logs = out_dir / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    procs: dict[str, subprocess.Popen] = {}
+
+    def start(name: str, cmd: list[str]) -> subprocess.Popen:
+        log = (logs / f"{name}.log").open("a")
+        procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
+        return procs[name]
+
+    rclpy.init()
+    monitor = DemoMonitor(scen.names)
+    executor = SingleThreadedExecutor()
+    executor.add_node(monitor)
+    result = DemoResult(metrics={}, paths=[])
+    wall0 = time.monotonic()
+    try:
+        monitor.say(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}: starting sim_bridge and modules "
+                    f"{', '.join(scen.names)} (logs in {logs})")
+        for name in scen.names:
+            start(name, module_command(name, plan.params_file))
+        start("sim_bridge", bridge_command(plan.scenario, plan.policy))
+        end = scen.duration - scen.control_period
+        while monitor.recorder.last_time() < end - 1e-9:
+            executor.spin_once(timeout_sec=0.05)
+            t = monitor.sim_time
+            if result.kill_wall is None and t >= plan.kill_at:
+                os.kill(procs[plan.kill_module].pid, signal.SIGKILL)
+                procs[plan.kill_module].wait()
+                result.kill_wall = time.monotonic()
+                monitor.say(f"SIGKILL sent to {plan.kill_module} (pid "
+                            f"{procs[plan.kill_module].pid})")
+            if result.restart_wall is None and result.kill_wall and t >= plan.restart_at:
+                start(plan.kill_module, module_command(plan.kill_module, plan.params_file))
+                result.restart_wall = time.monotonic()
+                monitor.say(f"{plan.kill_module} started again (pid "
+                            f"{procs[plan.kill_module].pid})")
+            if procs["sim_bridge"].poll() is not None:
+                raise RuntimeError(f"sim_bridge exited with {procs['sim_bridge'].returncode}; "
+                                   f"see {logs / 'sim_bridge.log'}")
+            if time.monotonic() - wall0 > plan.timeout_s:
+                raise TimeoutError(f"demo did not finish within {plan.timeout_s:g} s wall")
+        wall = time.monotonic() - wall0
+        rec = monitor.recorder.to_recorder(scen)
+        thresholds, onsets = runner.thresholds_of(scen), runner.onsets_of(scen)
+        result.metrics = report.compute_metrics(
+            rec, onsets=onsets, thresholds=thresholds, duration=scen.duration,
+            control_rate=scen.control_rate, wall_time=wall,
+            armed_after=runner.armed_after_of(scen),
+            extra={"scenario": scen.name, "mode": "ros_lockstep_processes",
+                   "killed": {"module": plan.kill_module, "at_s": plan.kill_at,
+                              "restarted_at_s": plan.restart_at, "policy": plan.policy},
+                   "samples_per_module": monitor.recorder.counts})
+        result.paths = report.write_outputs(rec, result.metrics, out_dir, thresholds=thresholds,
+                                            onsets=onsets, title=f"{scen.name} (ROS demo)",
+                                            csv_every=5)
+        result.fault_lines = monitor.lines
+    finally:
+        for proc in procs.values():
+            _stop(proc)
+        executor.shutdown()
+        monitor.destroy_node()
+        rclpy.try_shutdown()
+    return result

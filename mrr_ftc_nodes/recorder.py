@@ -1,0 +1,65 @@
+"""Recording a ROS run from the modules' ``residual`` streams, for metrics and plots.
+
+Each module publishes, per answered measurement, its view of the step (``q``, ``q_d``,
+``residual``, ``fault``, ``tau_c``, ``tau_s``, ``k_hat``; see :mod:`mrr_ftc_nodes.protocol`).
+:class:`StepRecorder` subscribes to those streams of the named modules, groups the samples by
+stamp and fills a :class:`mrr_sim_bridge.report.Recorder`, so a ROS run yields the same
+``metrics.json``, ``timeseries.csv`` and plots as the offline runner. Steps a module did not
+answer (killed, not yet started) stay NaN.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from mrr_ftc_nodes import protocol
+from mrr_sim_bridge.report import CHANNELS, Recorder
+from mrr_sim_bridge.scenario import Scenario
+
+
+class StepRecorder:
+    """Collects every module's residual stream on ``node``."""
+
+    def __init__(self, node: Node, modules: Sequence[str]):
+        self.modules = tuple(modules)
+        self.rows: dict[int, dict[str, tuple]] = {}
+        self.counts = dict.fromkeys(self.modules, 0)
+        for name in self.modules:
+            node.create_subscription(JointState, protocol.topic(name, protocol.RESIDUAL),
+                                     lambda msg, n=name: self._on_residual(n, msg),
+                                     protocol.STREAM_QOS)
+
+    def _on_residual(self, module: str, msg: JointState) -> None:
+        v = protocol.residual_values(msg)
+        key = protocol.stamp_key(msg.header.stamp)
+        self.rows.setdefault(key, {})[module] = (
+            v["q"], v["q_d"], v["residual"], v["fault"], v["tau_c"], v["tau_s"], math.nan,
+            v["k_hat"])
+        self.counts[module] += 1
+
+    def last_time(self) -> float:
+        return max(self.rows) * 1e-9 if self.rows else 0.0
+
+    def to_recorder(self, scenario: Scenario) -> Recorder:
+        """The recorded steps in time order, with the true K_tau taken from the scenario's
+        events (the modules do not know it)."""
+        rec = Recorder(self.modules, len(self.rows))
+        k_true = dict.fromkeys(self.modules, 1.0)
+        events = [e for e in scenario.events if e.actuator_effectiveness is not None]
+        nan_row = (math.nan,) * len(CHANNELS)
+        for key in sorted(self.rows):
+            t = key * 1e-9
+            while events and events[0].t <= t + 1e-9:
+                ev = events.pop(0)
+                if ev.module in k_true:
+                    k_true[ev.module] = ev.actuator_effectiveness
+            row = self.rows[key]
+            values = {}
+            for name in self.modules:
+                sample = row.get(name, nan_row)
+                values[name] = sample[:6] + (k_true[name],) + sample[7:]
+            rec.add(t, values)
+        return rec
