@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import re
 import sys
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -48,6 +49,7 @@ from mrr_ftc_nodes.core import params
 from mrr_ftc_nodes.core.module import OK, JointModuleCore
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.core.trajectory import TRAJECTORY_TYPES, from_spec
+from mrr_ftc_nodes.state_store import EventLog, read_state, write_state
 
 MODULE_NAME = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
 HEARTBEAT_PERIOD_S = 1.0
@@ -65,6 +67,11 @@ NODE_PARAMS = {
     "trajectory.phases": ((), "sines: phases phi_k [rad], empty = all zero", {}),
     "trajectory.offset": (0.0, "sines: constant offset [rad]", {}),
     "trajectory.amplitude": (0.2, "paper_sec6: amplitude A [rad]", {}),
+    "state_file": ("", "JSON snapshot of the learned and detected state, resumed at start "
+                   "('' = off)", {}),
+    "state_period": (1.0, "how often the snapshot is written, and at every flag change [s]",
+                     {"gt": 0.0}),
+    "event_log": ("", "JSON-lines log of every fault-flag change ('' = off)", {}),
 }
 
 
@@ -105,12 +112,19 @@ class JointModuleNode(Node):
                               f"{module!r}")
         super().__init__("joint_module", namespace=protocol.namespace(module), **node_kwargs)
         self.module = module
+        self.resumed = False
         self._declare_parameters()
         self.core = self._build_core()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
+        self._state_file = self.get_parameter("state_file").value
+        self._event_log = (EventLog(self.get_parameter("event_log").value)
+                           if self.get_parameter("event_log").value else None)
+        self._resume()
         self._pending: dict[int, list] = {}     # stamp key -> [encoder msg, torque msg]
+        self.stale = False
+        self._last_sample_wall = None
         self._fault_published: bool | None = None
         self._last = None
         self.samples = 0
@@ -127,7 +141,12 @@ class JointModuleNode(Node):
         self.create_subscription(WrenchStamped, protocol.TORQUE, self._on_torque,
                                  protocol.STREAM_QOS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._steady = steady
         self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat, clock=steady)
+        self.create_timer(self.core.control_period, self._check_stale, clock=steady)
+        if self._state_file:
+            self.create_timer(self.get_parameter("state_period").value, self._save_state,
+                              clock=steady)
         self._publish_fault(force=True)
         self.get_logger().info(f"module {module}: ready, threshold "
                                f"{self.core.detector.threshold:g} rad/s")
@@ -225,6 +244,10 @@ class JointModuleNode(Node):
 
     def _step(self, enc: JointState, torque: WrenchStamped) -> None:
         stamp = enc.header.stamp
+        self._last_sample_wall = time.monotonic()
+        if self.stale:
+            self.stale = False
+            self.get_logger().info("measurements are back: leaving the stale state")
         reason = ""
         if list(enc.name) != [self.module] or len(enc.position) != 1 or len(enc.velocity) != 1:
             reason = (f"encoder: expected name [{self.module}] with one position and one "
@@ -255,8 +278,60 @@ class JointModuleNode(Node):
             self.get_logger().warn(f"FAULT detected at t = {protocol.from_stamp(stamp):.3f} s,"
                                    f" |e| = {abs(out.residual):.4g} rad/s > "
                                    f"{self.core.detector.threshold:g}")
-        if self._publish_fault() or changed_state:
+        if self._publish_fault():
+            self._log_event(protocol.from_stamp(stamp), out)
+            self._save_state()
             self._publish_diagnostics()
+        elif changed_state:
+            self._publish_diagnostics()
+
+    # --- robustness -------------------------------------------------------------------
+    def _check_stale(self) -> None:
+        """Safe state when measurements stop: zero command, diagnostics STALE."""
+        if self._last_sample_wall is None or self.stale:
+            return
+        if time.monotonic() - self._last_sample_wall > self.core.config.input.timeout:
+            self.stale = True
+            self.core.observer.v = None          # restart from the measured velocity
+            self._cmd_pub.publish(protocol.command_msg(self.module,
+                                                       self.get_clock().now().to_msg(), 0.0))
+            self.get_logger().error(f"no measurement for {self.core.config.input.timeout:g} s:"
+                                    " zero command (stale)")
+            self._publish_diagnostics()
+
+    def _resume(self) -> None:
+        if not self._state_file:
+            return
+        try:
+            state = read_state(self._state_file)
+            if state is None:
+                self.get_logger().info(f"no saved state at {self._state_file}: fresh start")
+                return
+            if state.get("module") != self.module:
+                raise ValueError(f"it belongs to module {state.get('module')!r}")
+            self.core.restore(state)
+        except (ValueError, KeyError, TypeError) as exc:
+            self.get_logger().error(f"saved state {self._state_file} not used ({exc}): fresh "
+                                    "start")
+            return
+        self.resumed = True
+        self.get_logger().info(f"resumed from {self._state_file}: fault latched = "
+                               f"{self.core.detector.fault}, K_hat = "
+                               f"{self.core.health.k_hat:.3f}")
+
+    def _save_state(self) -> None:
+        if self._state_file:
+            write_state(self._state_file, {"module": self.module, **self.core.snapshot()})
+
+    def _log_event(self, t: float, out) -> None:
+        if self._event_log is None:
+            return
+        core = self.core
+        self._event_log.append({
+            "module": self.module, "event": "fault_raised" if core.detector.fault
+            else "fault_cleared", "t": t, "wall_time": time.time(),
+            "residual": out.residual if out is not None else None,
+            "threshold": core.detector.threshold, "k_hat": core.health.k_hat})
 
     # --- reports ----------------------------------------------------------------------
     def _publish_fault(self, force: bool = False) -> bool:
@@ -273,7 +348,10 @@ class JointModuleNode(Node):
 
     def diagnostic_status(self) -> DiagnosticStatus:
         core = self.core
-        if self._last_reason:
+        if self.stale:
+            level, state = DiagnosticStatus.STALE, "stale"
+            message = f"no measurement for more than {core.config.input.timeout:g} s"
+        elif self._last_reason:
             level, message, state = DiagnosticStatus.ERROR, self._last_reason, "invalid_input"
         elif core.detector.fault:
             level, state = DiagnosticStatus.WARN, "fault"

@@ -74,6 +74,14 @@ class AdaptiveController:
         self.theta_hat = [min(max(v, lo), hi)
                           for v, lo, hi in zip(initial, self._lo, self._hi, strict=True)]
 
+    def load_state(self, theta_hat) -> None:
+        """Resume from a saved estimate (projected into the configured bounds)."""
+        values = [float(v) for v in theta_hat]
+        if len(values) != 6 or not all(math.isfinite(v) for v in values):
+            raise ValueError("controller state: expected 6 finite numbers for theta_hat")
+        self.theta_hat = [min(max(v, lo), hi)
+                          for v, lo, hi in zip(values, self._lo, self._hi, strict=True)]
+
     def update(self, dt: float, q: float, qdot: float, tau_s: float,
                q_d: float, qdot_d: float, qddot_d: float) -> ControlOutput:
         """Command for this sample; then integrate (22) over the coming period ``dt``."""

@@ -44,6 +44,18 @@ class FaultDetector:
         self._above = 0
         self._below_since = None
 
+    def state(self) -> dict:
+        return {"fault": self.fault, "detections": list(self.detections)}
+
+    def load_state(self, state: dict) -> None:
+        """Resume a latched flag and the detection history (re-armed as after a start)."""
+        detections = [float(t) for t in state.get("detections", [])]
+        fault = state.get("fault", False)
+        if not isinstance(fault, bool):
+            raise ValueError("detector state: 'fault' must be true or false")
+        self.fault = fault and self.config.latch
+        self.detections = detections
+
     @property
     def first_detection(self) -> float | None:
         return self.detections[0] if self.detections else None

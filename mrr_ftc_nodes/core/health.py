@@ -79,6 +79,19 @@ class EffectivenessEstimator:
         self._vec = self._prior @ self._p0
         self._holdoff = self._holdoff_samples
 
+    def state(self) -> dict:
+        """What a restarted module needs to resume: the fit (not the filter memory)."""
+        return {"p": self.p.tolist(), "info": self._info.tolist(), "vec": self._vec.tolist()}
+
+    def load_state(self, state: dict) -> None:
+        """Resume a fit saved by :meth:`state`; the filters start afresh (with hold-off)."""
+        p, info, vec = (np.array(state[k], dtype=float) for k in ("p", "info", "vec"))
+        if p.shape != (6,) or info.shape != (6, 6) or vec.shape != (6,) or not (
+                np.all(np.isfinite(p)) and np.all(np.isfinite(info))
+                and np.all(np.isfinite(vec))):
+            raise ValueError("health state: expected finite p[6], info[6][6], vec[6]")
+        self.p, self._info, self._vec = p, info, vec
+
     @property
     def k_hat(self) -> float:
         """Current estimate of K_tau, clipped to the physical range [0, 1.5]."""

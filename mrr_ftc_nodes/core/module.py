@@ -4,10 +4,10 @@
 with the module's own measurement ``(t, q, qdot, tau_s)`` and returns the motor command and
 a small report. Nothing here knows other modules, link dynamics or ROS.
 
-Input handling: a sample with a non-finite value, or whose time does not advance, is
-rejected. The module then commands zero motor torque (the safe state chosen here: a healthy
-neighbour or the brake holds the joint, and a zero command cannot inject energy), keeps its
-estimates untouched, and reports ``state = 'invalid_input'`` with the reason. The next valid
+Input handling: a sample with a non-finite value, a magnitude beyond the ``input`` limits,
+or a time that does not advance (duplicated or out-of-order stamps) is rejected. The module
+then commands zero motor torque (the safe state chosen here: the brake or the joint's
+friction holds it, and a zero command cannot inject energy), keeps its estimates untouched, and reports ``state = 'invalid_input'`` with the reason. The next valid
 sample resumes normal operation; the observer restarts from the measured velocity after a
 rejected sample so the gap cannot show up as a residual spike.
 """
@@ -23,6 +23,7 @@ from mrr_ftc_nodes.core.observer import VelocityObserver
 from mrr_ftc_nodes.core.params import ModuleConfig
 from mrr_ftc_nodes.core.trajectory import SineTrajectory
 
+_LIMIT = {"q": "position", "qdot": "velocity", "tau_s": "torque"}
 OK = "ok"
 INVALID_INPUT = "invalid_input"
 
@@ -84,10 +85,41 @@ class JointModuleCore:
         return ModuleOutput(out.tau_c, residual, self.detector.fault, rising, k_hat, q_d,
                             out.q_e, OK)
 
+    STATE_VERSION = 1
+
+    def snapshot(self) -> dict:
+        """The module's learned and detected state, as plain JSON-able data: adaptive
+        estimate, K_tau fit, latched flag and detections (not the observer, which restarts
+        from the measured velocity)."""
+        return {"version": self.STATE_VERSION, "t": self._t_prev,
+                "theta_hat": list(self.controller.theta_hat),
+                "health": self.health.state(), "detector": self.detector.state()}
+
+    def restore(self, state: dict) -> None:
+        """Resume from :meth:`snapshot` output; ValueError (nothing changed) if it does not
+        fit this module."""
+        if not isinstance(state, dict) or state.get("version") != self.STATE_VERSION:
+            raise ValueError(f"module state: expected a mapping with version "
+                             f"{self.STATE_VERSION}")
+        probe = JointModuleCore(self.config, self.trajectory, self.control_period)
+        probe.controller.load_state(state["theta_hat"])
+        probe.health.load_state(state["health"])
+        probe.detector.load_state(state["detector"])
+        self.controller.load_state(state["theta_hat"])
+        self.health.load_state(state["health"])
+        self.detector.load_state(state["detector"])
+
     def _reject_reason(self, t: float, q: float, qdot: float, tau_s: float) -> str:
         for name, value in (("t", t), ("q", q), ("qdot", qdot), ("tau_s", tau_s)):
             if not math.isfinite(value):
                 return f"{name} is not finite ({value!r})"
+        lim = self.config.input
+        for name, value, bound in (("q", q, lim.max_abs_position),
+                                   ("qdot", qdot, lim.max_abs_velocity),
+                                   ("tau_s", tau_s, lim.max_abs_torque)):
+            if abs(value) > bound:
+                return f"|{name}| = {abs(value):.4g} exceeds input.max_abs_{_LIMIT[name]} " \
+                       f"({bound:g})"
         if self._t_prev is not None and t <= self._t_prev:
             return f"time did not advance (t = {t!r} s after {self._t_prev!r} s)"
         return ""

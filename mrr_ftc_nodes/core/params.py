@@ -161,6 +161,20 @@ class HealthConfig:
 
 
 @dataclass(frozen=True)
+class InputConfig:
+    """Plausibility limits and freshness of the module's measurements (safe state outside)."""
+
+    max_abs_position: float = setting(1000.0, "|q| above this is rejected [rad]", gt=0.0)
+    max_abs_velocity: float = setting(100.0, "|qdot| above this is rejected [rad/s]", gt=0.0)
+    max_abs_torque: float = setting(1.0e5, "|tau_s| above this is rejected [sensor unit]",
+                                    gt=0.0)
+    timeout: float = setting(
+        1.0, "no complete measurement for this long (steady clock) = stale: zero command, "
+        "diagnostics STALE; a lockstep simulation may pause, so keep it above its pauses [s]",
+        gt=0.0, le=3600.0)
+
+
+@dataclass(frozen=True)
 class ModuleConfig:
     """Everything one joint module needs, from its own data only."""
 
@@ -169,11 +183,12 @@ class ModuleConfig:
     observer: ObserverConfig = ObserverConfig()
     detector: DetectorConfig = DetectorConfig()
     health: HealthConfig = HealthConfig()
+    input: InputConfig = InputConfig()
 
 
 GROUPS: dict[str, type] = {"nominal": NominalModel, "controller": ControllerConfig,
                            "observer": ObserverConfig, "detector": DetectorConfig,
-                           "health": HealthConfig}
+                           "health": HealthConfig, "input": InputConfig}
 
 
 def _kind(default) -> str:
