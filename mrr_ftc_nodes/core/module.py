@@ -7,9 +7,10 @@ a small report. Nothing here knows other modules, link dynamics or ROS.
 Input handling: a sample with a non-finite value, a magnitude beyond the ``input`` limits,
 or a time that does not advance (duplicated or out-of-order stamps) is rejected. The module
 then commands zero motor torque (the safe state chosen here: the brake or the joint's
-friction holds it, and a zero command cannot inject energy), keeps its estimates untouched, and reports ``state = 'invalid_input'`` with the reason. The next valid
-sample resumes normal operation; the observer restarts from the measured velocity after a
-rejected sample so the gap cannot show up as a residual spike.
+friction holds it, and a zero command cannot inject energy), keeps its estimates untouched,
+and reports ``state = 'invalid_input'`` with the reason. The next valid sample resumes
+normal operation; the observer restarts from the measured velocity after a rejected sample
+so the gap cannot show up as a residual spike.
 """
 from __future__ import annotations
 
