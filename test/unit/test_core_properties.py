@@ -1,0 +1,89 @@
+"""Property-based tests of the module core (hypothesis): for any bounded input stream the
+command is finite and within saturation, the estimates stay in their projection bounds, and a
+single bad sample neither crashes the core nor leaks NaN into later steps."""
+import math
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mrr_ftc_nodes.core.module import INVALID_INPUT, OK, JointModuleCore
+from mrr_ftc_nodes.core.params import build_module_config
+from mrr_ftc_nodes.core.trajectory import paper_sec5
+
+CONFIG = build_module_config({"controller": {"torque_limit": 50.0}})
+DT = 0.001
+
+sample = st.tuples(st.floats(-3.0, 3.0), st.floats(-20.0, 20.0), st.floats(-500.0, 500.0))
+bad_value = st.sampled_from([math.nan, math.inf, -math.inf, 1e9])
+
+
+def assert_sane(core, out):
+    assert math.isfinite(out.tau_c) and abs(out.tau_c) <= CONFIG.controller.torque_limit
+    assert math.isfinite(out.residual) and math.isfinite(out.k_hat)
+    c = CONFIG.controller
+    for v, lo, hi in zip(core.controller.theta_hat, c.theta_min, c.theta_max, strict=True):
+        assert lo <= v <= hi
+    assert 0.0 <= core.health.k_hat <= 1.5
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(sample, min_size=1, max_size=300))
+def test_bounded_inputs_give_bounded_commands_and_estimates(stream):
+    core = JointModuleCore(CONFIG, paper_sec5(), DT)
+    for k, (q, qdot, tau_s) in enumerate(stream):
+        out = core.step(k * DT, q, qdot, tau_s)
+        assert out.state == OK
+        assert_sane(core, out)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(sample, min_size=2, max_size=120), st.integers(0, 119),
+       st.integers(0, 2), bad_value)
+def test_one_bad_sample_is_rejected_and_does_not_propagate(stream, at, field, bad):
+    at = at % len(stream)
+    core = JointModuleCore(CONFIG, paper_sec5(), DT)
+    for k, values in enumerate(stream):
+        values = list(values)
+        if k == at:
+            values[field] = bad
+        out = core.step(k * DT, *values)
+        if k == at:
+            assert out.state == INVALID_INPUT and out.tau_c == 0.0 and out.reason
+        else:
+            assert out.state == OK
+            assert_sane(core, out)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(sample, min_size=3, max_size=50), st.integers(1, 49))
+def test_time_that_does_not_advance_is_rejected(stream, at):
+    at = 1 + at % (len(stream) - 1)
+    core = JointModuleCore(CONFIG, paper_sec5(), DT)
+    for k, values in enumerate(stream):
+        t = (k - 1) * DT if k == at else k * DT       # a duplicated stamp
+        out = core.step(t, *values)
+        assert out.state == (INVALID_INPUT if k == at else OK)
+
+
+def test_snapshot_restore_round_trip_resumes_estimates_and_latched_flag():
+    core = JointModuleCore(build_module_config({"detector": {"arm_delay": 0.0}}),
+                           paper_sec5(), DT)
+    for k in range(200):
+        core.step(k * DT, 0.0, 0.0 if k < 150 else 3.0, 10.0)
+    assert core.detector.fault
+    state = core.snapshot()
+    fresh = JointModuleCore(core.config, core.trajectory, DT)
+    fresh.restore(state)
+    assert fresh.controller.theta_hat == core.controller.theta_hat
+    assert fresh.detector.fault and fresh.detector.detections == core.detector.detections
+    assert fresh.health.k_hat == core.health.k_hat
+    bad = dict(state, theta_hat=[1.0, 2.0])
+    other = JointModuleCore(core.config, core.trajectory, DT)
+    before = list(other.controller.theta_hat)
+    try:
+        other.restore(bad)
+    except ValueError:
+        pass
+    else:
+        raise AssertionError("a malformed state was accepted")
+    assert other.controller.theta_hat == before       # nothing half-restored
