@@ -3,7 +3,9 @@
 One sim_bridge process (lockstep) and one joint_module process per module. Faults at 7 s and
 15 s come from the scenario's events. At 25 s of simulated time the ``m3`` process is killed
 with SIGKILL (the bridge notices through the liveliness lease and brakes the joint); at 30 s
-it is started again and re-attached. Fault flags are printed live as they change, in the
+it is started again, resumes its saved state (estimates, latched fault flag) and is
+re-attached. Each module keeps its state snapshot and the shared fault-event log in
+``<out>/state/``. Fault flags are printed live as they change, in the
 form ``mrr topic echo`` prints them. At the end the modules' recorded view of the run is
 written as ``metrics.json``, ``timeseries.csv`` and plots into the output folder.
 
@@ -44,7 +46,7 @@ class DemoPlan:
     kill_at: float = 25.0
     restart_at: float = 30.0
     policy: str = "brake"
-    timeout_s: float = 170.0          # wall clock; the run itself takes about 1.5 min here
+    timeout_s: float = 600.0          # wall clock; the run itself takes about 1.5 min here
 
 
 @dataclass
@@ -64,10 +66,12 @@ def ros_env() -> dict:
     return env
 
 
-def module_command(name: str, params_file: Path) -> list[str]:
+def module_command(name: str, params_file: Path, state_dir: Path) -> list[str]:
     return [sys.executable, "-m", "mrr_ftc_nodes.joint_module_node", "--ros-args",
             "-p", f"module:={name}", "--params-file", str(params_file),
-            "-p", "use_sim_time:=true", "--log-level", "warn"]
+            "-p", "use_sim_time:=true",
+            "-p", f"state_file:={state_dir / f'{name}.state.json'}",
+            "-p", f"event_log:={state_dir / 'fault_events.jsonl'}"]
 
 
 def bridge_command(scenario: Path, policy: str) -> list[str]:
@@ -121,8 +125,14 @@ def _stop(proc: subprocess.Popen) -> None:
 def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
     scen = scenario_mod.load(plan.scenario)
     env = ros_env()
-    logs = out_dir / "logs"
+    logs, state_dir = out_dir / "logs", out_dir / "state"
     logs.mkdir(parents=True, exist_ok=True)
+    if state_dir.exists():                     # a new run starts from nothing
+        for old in state_dir.iterdir():
+            old.unlink()
+    state_dir.mkdir(exist_ok=True)
+    for old in logs.iterdir():
+        old.unlink()
     procs: dict[str, subprocess.Popen] = {}
 
     def start(name: str, cmd: list[str]) -> subprocess.Popen:
@@ -140,7 +150,7 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
         monitor.say(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}: starting sim_bridge and modules "
                     f"{', '.join(scen.names)} (logs in {logs})")
         for name in scen.names:
-            start(name, module_command(name, plan.params_file))
+            start(name, module_command(name, plan.params_file, state_dir))
         start("sim_bridge", bridge_command(plan.scenario, plan.policy))
         end = scen.duration - scen.control_period
         while monitor.recorder.last_time() < end - 1e-9:
@@ -153,7 +163,8 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
                 monitor.say(f"SIGKILL sent to {plan.kill_module} (pid "
                             f"{procs[plan.kill_module].pid})")
             if result.restart_wall is None and result.kill_wall and t >= plan.restart_at:
-                start(plan.kill_module, module_command(plan.kill_module, plan.params_file))
+                start(plan.kill_module,
+                      module_command(plan.kill_module, plan.params_file, state_dir))
                 result.restart_wall = time.monotonic()
                 monitor.say(f"{plan.kill_module} started again (pid "
                             f"{procs[plan.kill_module].pid})")

@@ -59,6 +59,7 @@ class JointModuleCore:
         self.health = EffectivenessEstimator(config.health, config.nominal,
                                              config.controller.stribeck, control_period)
         self._t_prev: float | None = None
+        self._blend: tuple[float, float, float] | None = None   # t0, start error, its rate
         self._tau_applied = 0.0
         self._residual = 0.0
 
@@ -81,10 +82,33 @@ class JointModuleCore:
             self.health.restart()
         k_hat = self.health.update(dt, qdot, tau_s, self._tau_applied)
         q_d, qdot_d, qddot_d = self.trajectory(t)
+        if first:
+            self._start_blend(t, q - q_d, qdot - qdot_d)
+        if self._blend is not None:
+            q_d, qdot_d, qddot_d = self._blended(t, q_d, qdot_d, qddot_d)
         out = self.controller.update(self.control_period, q, qdot, tau_s, q_d, qdot_d, qddot_d)
         self._tau_applied = out.tau_c
         return ModuleOutput(out.tau_c, residual, self.detector.fault, rising, k_hat, q_d,
                             out.q_e, OK)
+
+    def _start_blend(self, t0: float, err: float, err_rate: float) -> None:
+        tau = self.config.controller.start_blend_time
+        self._blend = (t0, err, err_rate) if tau > 0.0 and (err or err_rate) else None
+
+    def _blended(self, t: float, q_d: float, qdot_d: float, qddot_d: float):
+        """q_d + (a + b s) e^(-s/tau), s = t - t0, matching the start error and its rate."""
+        t0, a, rate = self._blend
+        tau = self.config.controller.start_blend_time
+        s = t - t0
+        if s > 20.0 * tau:
+            self._blend = None
+            return q_d, qdot_d, qddot_d
+        b = rate + a / tau
+        decay = math.exp(-s / tau)
+        off = (a + b * s) * decay
+        off_d = (b - (a + b * s) / tau) * decay
+        off_dd = (-2.0 * b / tau + (a + b * s) / (tau * tau)) * decay
+        return q_d + off, qdot_d + off_d, qddot_d + off_dd
 
     STATE_VERSION = 1
 

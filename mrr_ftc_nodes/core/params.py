@@ -91,6 +91,10 @@ class ControllerConfig:
         (80.0, 30.0, 20.0, 40.0, 1.0, 5.0),
         "projection upper bounds of the estimate (a healthy value divided by the smallest "
         "K_tau the module must tolerate)", length=6)
+    start_blend_time: float = setting(
+        0.5, "a module (re)started away from its trajectory follows q_d plus the start error "
+        "decaying critically damped with this time constant, instead of jumping to q_d "
+        "(0 = jump) [s]", ge=0.0)
     torque_limit: float = setting(300.0, "|tau_c| saturation of the motor command [N m]",
                                   gt=0.0)
 

@@ -87,3 +87,16 @@ def test_snapshot_restore_round_trip_resumes_estimates_and_latched_flag():
     else:
         raise AssertionError("a malformed state was accepted")
     assert other.controller.theta_hat == before       # nothing half-restored
+
+
+def test_a_module_started_off_its_trajectory_blends_in_smoothly():
+    core = JointModuleCore(build_module_config(), paper_sec5(), DT)
+    q0 = 0.8                                   # far from q_d(5) with the joint at rest
+    out = core.step(5.0, q0, 0.0, 0.0)
+    assert abs(out.q_e) < 1e-12                # the reference starts where the joint is
+    assert abs(out.tau_c) < 20.0               # no full-scale kick
+    tau = core.config.controller.start_blend_time
+    q_d_late = paper_sec5()(5.0 + 25 * tau)[0]
+    core2 = JointModuleCore(build_module_config(), paper_sec5(), DT)
+    core2.step(5.0, q0, 0.0, 0.0)
+    assert core2.step(5.0 + 25 * tau, q_d_late, 0.0, 0.0).q_d == q_d_late  # blend is gone
