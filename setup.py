@@ -40,6 +40,8 @@ setup(
     entry_points={
         "console_scripts": [
             "mrr = mrr_ftc_nodes.cli:main",
+            "joint_module = mrr_ftc_nodes.joint_module_node:main",
+            "sim_bridge = mrr_sim_bridge.bridge_node:main",
         ],
     },
 )
