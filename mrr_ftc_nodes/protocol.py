@@ -39,6 +39,8 @@ from rclpy.qos import (
 )
 from sensor_msgs.msg import JointState
 
+from mrr_ftc_nodes.core import timebase
+
 NAMESPACE_ROOT = "/mrr"
 ENCODER = "encoder"
 TORQUE = "torque"
@@ -81,12 +83,12 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 
 def to_stamp(t: float) -> Time:
     """Seconds -> builtin_interfaces/Time, rounded to the nanosecond."""
-    ns = round(t * 1e9)
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    ns = timebase.to_ns(t)
+    return Time(sec=ns // timebase.NS_PER_S, nanosec=ns % timebase.NS_PER_S)
 
 
 def from_stamp(stamp: Time) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
+    return timebase.ns_to_time(stamp.sec * timebase.NS_PER_S + stamp.nanosec)
 
 
 def stamp_key(stamp: Time) -> int:

@@ -9,8 +9,9 @@ Each variant is the scenario with its actuator-fault events removed and one chan
 * ``payload_{m}kg``: a tip payload of ``m`` kg added at half the duration.
 
 The threshold of module i is ``margin x max over variants of max |e_i|`` over the samples where
-its detector is armed. The default margin 1.5 leaves room for what the variants did not cover;
-a smaller one trades false alarms for latency.
+its detector is armed. The default margin 1.6 is the 1.5 the targets ask for plus room for
+what the variants did not cover (a run that is not one of the variants, a last-bit change of
+the numerics); a smaller one trades false alarms for latency.
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ import yaml
 from mrr_sim_bridge import runner
 from mrr_sim_bridge import scenario as scenario_mod
 
-DEFAULT_MARGIN = 1.5
+DEFAULT_MARGIN = 1.6
 
 
 @dataclass(frozen=True)

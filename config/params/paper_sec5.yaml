@@ -4,7 +4,7 @@
 /mrr/m1/joint_module:
   ros__parameters:
     control_rate: 1000.0
-    detector: {threshold: 0.00914329}
+    detector: {threshold: 0.00980322}
     trajectory:
       type: sines
       amplitudes: [1.0, -0.5]
@@ -15,7 +15,7 @@
   ros__parameters:
     control_rate: 1000.0
     nominal: {rotor_inertia: 0.2}
-    detector: {threshold: 0.0196247}
+    detector: {threshold: 0.020933}
     trajectory:
       type: sines
       amplitudes: [1.0, -0.5]
@@ -26,7 +26,7 @@
   ros__parameters:
     control_rate: 1000.0
     nominal: {rotor_inertia: 0.1}
-    detector: {threshold: 0.0334914}
+    detector: {threshold: 0.0357248}
     trajectory:
       type: sines
       amplitudes: [1.0, -0.5]

@@ -1,7 +1,7 @@
 # Detector thresholds from fault-free runs, written by `mrr calibrate`.
 # threshold = margin x the largest |residual| over all variants.
 scenario: paper_sec5
-margin: 1.5
+margin: 1.6
 variants:
 - clean
 - noise_x3_seed1
@@ -10,24 +10,24 @@ variants:
 - payload_2kg
 max_fault_free_residual_rad_s:
   m1:
-    clean: 0.0060955219601774285
-    noise_x3_seed1: 0.006053875800221849
-    noise_x3_seed2: 0.006068047562385046
-    payload_1kg: 0.0060955219601774285
-    payload_2kg: 0.0060955219601774285
+    clean: 0.006047521167117788
+    noise_x3_seed1: 0.006072811209617934
+    noise_x3_seed2: 0.006127007408798103
+    payload_1kg: 0.0061097501547231455
+    payload_2kg: 0.00610095903933785
   m2:
-    clean: 0.013028727683472907
-    noise_x3_seed1: 0.01308310531279018
-    noise_x3_seed2: 0.012801647094647307
-    payload_1kg: 0.013028727683472907
-    payload_2kg: 0.013028727683472907
+    clean: 0.013028727683473157
+    noise_x3_seed1: 0.01308310531279041
+    noise_x3_seed2: 0.012801647094627475
+    payload_1kg: 0.013028727683473157
+    payload_2kg: 0.013028727683473157
   m3:
-    clean: 0.02226868950926606
-    noise_x3_seed1: 0.022320342437299998
-    noise_x3_seed2: 0.022327586546120284
-    payload_1kg: 0.022307874899207394
-    payload_2kg: 0.02229141088346609
+    clean: 0.022309680350536664
+    noise_x3_seed1: 0.022327940779958293
+    noise_x3_seed2: 0.02225992593375533
+    payload_1kg: 0.022309680350536664
+    payload_2kg: 0.022309680350536664
 thresholds:
-  m1: 0.00914329
-  m2: 0.0196247
-  m3: 0.0334914
+  m1: 0.00980322
+  m2: 0.020933
+  m3: 0.0357248

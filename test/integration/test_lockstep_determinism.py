@@ -1,0 +1,70 @@
+"""A lockstep ROS run equals the offline run of the same scenario.
+
+The sim_bridge node and three real joint_module nodes (parameters generated from the scenario,
+as `mrr params` writes them) on one executor, recorded from the modules' residual streams,
+against `mrr_sim_bridge.runner.run` of the same file: tracking errors equal within 1e-6 rad,
+detection times equal within one control step.
+"""
+from pathlib import Path
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from mrr_ftc_nodes.joint_module_node import JointModuleNode
+from mrr_ftc_nodes.recorder import StepRecorder
+from mrr_sim_bridge import runner, scenario
+from mrr_sim_bridge.bridge_node import BridgeNode
+from test.rosutil import ros_context, spin_until
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def flat_parameters(nested: dict, prefix: str = "") -> list[Parameter]:
+    out = []
+    for key, value in nested.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out += flat_parameters(value, f"{name}.")
+        else:
+            out.append(Parameter(name, value=value))
+    return out
+
+
+def test_lockstep_ros_run_equals_the_offline_run(monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", "83")
+    raw = scenario.load_raw(ROOT / "config/scenarios/paper_sec5.yaml")
+    raw["duration"] = 8.0
+    raw["events"] = [{"t": 7.0, "module": "m1", "actuator_effectiveness": 0.5}]
+    scen = scenario.from_dict(raw)
+    offline = runner.run(scen, plots=False)
+
+    with ros_context() as (ctx, ex):
+        nodes = [JointModuleNode(name, context=ctx, parameter_overrides=flat_parameters(
+            scenario.module_parameters(scen, name))) for name in scen.names]
+        probe = Node("recorder", context=ctx)
+        recorder = StepRecorder(probe, scen.names)
+        bridge = BridgeNode(scenario=scen, context=ctx)
+        nodes += [probe, bridge]
+        for node in nodes:
+            ex.add_node(node)
+        try:
+            n_steps = offline.recorder.size
+            assert spin_until(ex, lambda: len(recorder.rows) >= n_steps
+                              and all(len(r) == 3 for r in recorder.rows.values()),
+                              timeout=120.0, step=0.05)
+        finally:
+            for node in nodes:
+                node.destroy_node()
+    ros = recorder.to_recorder(scen)
+    assert ros.size == offline.recorder.size
+    for name in scen.names:
+        e_ros = ros.series(name, "q") - ros.series(name, "q_d")
+        e_off = offline.recorder.series(name, "q") - offline.recorder.series(name, "q_d")
+        np.testing.assert_allclose(e_ros, e_off, atol=1e-6, rtol=0)
+    det_ros = [t for t, f0, f1 in zip(ros.times[1:], ros.series("m1", "fault")[:-1],
+                                     ros.series("m1", "fault")[1:], strict=True)
+               if f1 > 0.5 >= f0]
+    assert offline.metrics["m1"]["detections_s"], "the offline run must detect the fault"
+    assert len(det_ros) == 1
+    assert abs(det_ros[0] - offline.metrics["m1"]["detections_s"][0]) <= scen.control_period
