@@ -278,9 +278,11 @@ class JointModuleNode(Node):
             self.get_logger().warn(f"FAULT detected at t = {protocol.from_stamp(stamp):.3f} s,"
                                    f" |e| = {abs(out.residual):.4g} rad/s > "
                                    f"{self.core.detector.threshold:g}")
-        if self._publish_fault():
+        if self.core.detector.fault != self._fault_published:
+            # on disk first, then announced: a kill right after the announcement keeps it
             self._log_event(protocol.from_stamp(stamp), out)
             self._save_state()
+            self._publish_fault()
             self._publish_diagnostics()
         elif changed_state:
             self._publish_diagnostics()
