@@ -11,6 +11,7 @@ install, plus the offline tools.
     mrr calibrate FILE.yaml --out FILE   detector thresholds from fault-free variants
     mrr params FILE.yaml --out FILE      joint_module params file of a scenario
     mrr demo                             the main job (see README)
+    mrr campaign [--quick] [--out DIR]   baselines and fault-scenario campaign, report.md
 
 User errors (bad files, bad values) print one line naming the field and exit with status 2;
 no traceback.
@@ -135,7 +136,8 @@ def cmd_calibrate(args) -> int:
     from mrr_sim_bridge import calibration
 
     raw = _load_scenario_raw(args.file, args.set)
-    record = calibration.calibrate(raw, margin=args.margin, seeds=args.seeds,
+    margin = calibration.DEFAULT_MARGIN if args.margin is None else args.margin
+    record = calibration.calibrate(raw, margin=margin, seeds=args.seeds,
                                    payloads=tuple(args.payload), workers=args.workers)
     calibration.write(record, Path(args.out))
     for name, thr in record["thresholds"].items():
@@ -274,6 +276,16 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_campaign(args) -> int:
+    from mrr_sim_bridge import campaign
+
+    result = campaign.run_campaign(args.quick, Path(args.out), workers=args.workers)
+    print(campaign.main_summary(result))
+    for p in result.paths:
+        print(f"wrote {p}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mrr", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -296,8 +308,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("calibrate", help="detector thresholds from fault-free variants")
     scenario_args(p)
     p.add_argument("--out", required=True, help="thresholds YAML to write")
-    p.add_argument("--margin", type=float, default=1.5,
-                   help="threshold = margin x max fault-free |e| (default 1.5)")
+    p.add_argument("--margin", type=float, default=None,
+                   help="threshold = margin x max fault-free |e| (default 1.6: the 1.5 the "
+                        "targets ask for, plus room for runs the variants did not cover)")
     p.add_argument("--seeds", type=int, default=2, help="noisy variants (default 2)")
     p.add_argument("--payload", type=float, action="append", default=None,
                    help="payload variant in kg (repeatable; default 1 and 2)")
@@ -352,6 +365,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", choices=("brake", "limp", "detach"), default="brake")
     p.add_argument("--offline", action="store_true", help="the same scenario without ROS")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("campaign", help="ours vs baseline controllers and detectors on a "
+                                        "seeded fault-scenario matrix; results/campaign")
+    p.add_argument("--quick", action="store_true", help="small matrix, under 2 minutes")
+    p.add_argument("--out", default="results/campaign", help="output folder")
+    p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    p.set_defaults(func=cmd_campaign)
     return parser
 
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mrr_ftc_nodes.core.module import JointModuleCore
+from mrr_ftc_nodes.core.timebase import stamp_time
 from mrr_sim_bridge.physics.chain import ChainPlant
 from mrr_sim_bridge.report import Recorder, compute_metrics, write_outputs
 from mrr_sim_bridge.scenario import Scenario
@@ -61,7 +62,15 @@ def onsets_of(scenario: Scenario) -> dict[str, list[float]]:
 def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
         plots: bool = True, csv_rate: float = 200.0,
         on_step: Callable[[int, float], None] | None = None) -> RunResult:
-    """Run a scenario offline; write metrics, time series and plots into ``out`` if given."""
+    """Run a scenario offline; write metrics, time series and plots into ``out`` if given.
+
+    A scenario with an ``evaluation`` block (a baseline controller or detector) is run by
+    :func:`mrr_sim_bridge.baselines.run` instead, with the same outputs."""
+    if scenario.evaluation is not None:
+        from mrr_sim_bridge import baselines
+
+        return baselines.run(scenario, out, progress=progress, plots=plots,
+                             csv_rate=csv_rate, on_step=on_step)
     plant = build_plant(scenario)
     cores = build_cores(scenario)
     names = scenario.names
@@ -81,11 +90,13 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
     wall0 = time.perf_counter()
     try:
         for k in range(n_steps):
-            t = k * dt
+            t = stamp_time(k * dt)     # bit-identical to what a module reads from a stamp
             while pending and pending[0].t <= t + 1e-9:
                 ev = pending.pop(0)
                 if ev.payload_mass is not None:
                     plant.set_payload_mass(ev.payload_mass)
+                elif ev.torque_sensor_offset is not None:
+                    plant.set_torque_sensor_offset(index[ev.module], ev.torque_sensor_offset)
                 else:
                     i = index[ev.module]
                     plant.set_actuator_effectiveness(i, ev.actuator_effectiveness)

@@ -34,6 +34,9 @@ from mrr_sim_bridge.physics.hardware import (
 from mrr_sim_bridge.report import RESERVED_KEYS
 
 MODULE_NAME_PATTERN = "^[a-z][a-z0-9_]{0,31}$"
+# Offline evaluation only (mrr_sim_bridge/baselines.py); the ROS nodes ignore the block.
+EVALUATION_CONTROLLERS = ("ours", "pd", "pid", "computed_torque")
+EVALUATION_DETECTORS = ("ours", "paper_observer", "tracking_error", "gmo")
 
 
 def _num(description, **bounds):
@@ -109,13 +112,40 @@ _EVENT = {
         "module": {"type": "string"},
         "actuator_effectiveness": _num("new K_tau of the module [-]", minimum=0, maximum=1),
         "payload_mass": _num("new tip payload [kg]", minimum=0, maximum=1000),
+        "torque_sensor_offset": _num("new mu of the module's torque sensor, eq. (8) [N m]",
+                                     minimum=-1e4, maximum=1e4),
     },
     "additionalProperties": False,
     "oneOf": [
         {"required": ["module", "actuator_effectiveness"],
-         "not": {"required": ["payload_mass"]}},
+         "not": {"anyOf": [{"required": ["payload_mass"]},
+                           {"required": ["torque_sensor_offset"]}]}},
         {"required": ["payload_mass"], "not": {"required": ["module"]}},
+        {"required": ["module", "torque_sensor_offset"],
+         "not": {"anyOf": [{"required": ["payload_mass"]},
+                           {"required": ["actuator_effectiveness"]}]}},
     ],
+}
+
+_EVALUATION = {
+    "type": "object", "additionalProperties": False,
+    "description": "offline evaluation only (mrr scenario, mrr campaign): baseline controller "
+                   "and detector instead of the module core's; the ROS nodes ignore it",
+    "properties": {
+        "controller": {"enum": list(EVALUATION_CONTROLLERS)},
+        "detector": {"enum": list(EVALUATION_DETECTORS)},
+        "thresholds": {"type": "object",
+                       "additionalProperties": _num("detector threshold per module, in the "
+                                                    "detector's unit", exclusiveMinimum=0)},
+        "pid_integral_gain": _num("K_I of the pid baseline, all modules [N m/rad]",
+                                  minimum=0),
+        "momentum_observer_gain": _num("K_O of the gmo baseline [1/s]", exclusiveMinimum=0),
+        "computed_torque_bandwidth": {
+            "anyOf": [_num("k of the computed-torque baseline, all joints [1/s]",
+                           exclusiveMinimum=0), {"const": "matched"}],
+            "description": "k [1/s] of the computed-torque baseline, or 'matched' (the "
+                           "feedback of ours at the initial pose); default lambda"},
+    },
 }
 
 SCHEMA: dict[str, Any] = {
@@ -140,6 +170,7 @@ SCHEMA: dict[str, Any] = {
                                            "detector.threshold of the modules it names"},
         "modules": {"type": "array", "minItems": 1, "maxItems": 64, "items": _MODULE},
         "events": {"type": "array", "items": _EVENT},
+        "evaluation": _EVALUATION,
     },
 }
 
@@ -148,12 +179,14 @@ DEFAULT_PHYSICS_RATE = 2000.0
 
 @dataclass(frozen=True)
 class Event:
-    """A timed change: a module's actuator effectiveness, or the tip payload."""
+    """A timed change: a module's actuator effectiveness or torque-sensor offset, or the tip
+    payload."""
 
     t: float
     module: str | None = None
     actuator_effectiveness: float | None = None
     payload_mass: float | None = None
+    torque_sensor_offset: float | None = None
 
 
 @dataclass(frozen=True)
@@ -180,6 +213,7 @@ class Scenario:
     modules: tuple[ModuleSetup, ...]
     events: tuple[Event, ...]
     raw: dict = field(compare=False, repr=False)
+    evaluation: dict | None = field(default=None, compare=False)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -215,7 +249,7 @@ def _path(error: jsonschema.ValidationError) -> str:
 def _describe(error: jsonschema.ValidationError) -> str:
     if error.validator == "oneOf" and "t" in (error.instance or {}):
         return ("an event needs either 'module' with 'actuator_effectiveness' (0..1) or "
-                "'payload_mass' (>= 0 kg)")
+                "'payload_mass' (>= 0 kg), or 'module' with 'torque_sensor_offset' [N m]")
     message = error.message
     desc = error.schema.get("description") if isinstance(error.schema, dict) else None
     return f"{message} ({desc})" if desc else message
@@ -311,6 +345,7 @@ def from_dict(raw: Mapping[str, Any]) -> Scenario:
         physics_rate=physics_rate, gravity=bool(raw.get("gravity", False)),
         seed=int(raw.get("seed", 0)), payload_mass=float(raw.get("payload_mass", 0.0)),
         modules=tuple(modules), events=tuple(events), raw=raw,
+        evaluation=copy.deepcopy(raw["evaluation"]) if "evaluation" in raw else None,
     )
 
 

@@ -357,6 +357,11 @@ class ChainPlant:
         self._k_tau[i] = x
         self._update_drive()
 
+    def set_torque_sensor_offset(self, index: int, offset: float) -> None:
+        """Offset mu of joint `index`'s torque sensor, eq. (8) [N·m] (e.g. a drift)."""
+        i = self._index(index)
+        self._ts_offset[i] = _real(offset, f"torque_sensor_offset[{i}]")
+
     def set_payload_mass(self, mass: float) -> None:
         """Point mass [kg] at the tip of the last link, >= 0.
 

@@ -1,0 +1,92 @@
+"""The campaign (mrr_sim_bridge/campaign.py) end to end on a small matrix: the files it
+writes, and behaviour that can fail — our detector finds both Section V faults quickly, the
+centralised momentum observer finds the joint-1 fault, and the tracking-error detector,
+calibrated on its own fault-free runs, raises no alarm in other fault-free runs (payload
+change, offset drift), nor does ours."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from mrr_ftc_nodes import cli
+from mrr_sim_bridge import campaign
+
+SMALL = campaign.Matrix(
+    setups=("sec5",), rates=(1000.0,), controllers=("ours", "computed_torque"),
+    severities=(0.5, 0.3),
+    cases=(campaign.FaultCase("sec5", "m1", 0.5, 7.0),     # the paper's two faults
+           campaign.FaultCase("sec5", "m3", 0.3, 15.0)),
+    after_onset=2.0, fault_free=("payload", "offset_drift"), fault_free_repeats=1,
+    fault_free_duration=10.0, calibration_duration=10.0, calibration_seeds=1,
+    calibration_payloads=1)
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("campaign")
+    return campaign.run_campaign(True, out, matrix=SMALL, workers=2, progress=False), out
+
+
+def row(summary, controller, detector):
+    (r,) = [x for x in summary if x["controller"] == controller and x["detector"] == detector]
+    return r
+
+
+def test_writes_report_runs_thresholds_and_plots(result):
+    res, out = result
+    report = (out / "report.md").read_text()
+    assert "## Section V chain (3 modules), 1000 Hz" in report
+    for label in ("| ours |", "GMO (centralised)", "tracking-error threshold",
+                  "paper observer", "computed torque (centralised)",
+                  "## Where a baseline beats ours", "## Where ours is ahead"):
+        assert label in report
+    runs = json.loads((out / "runs.json").read_text())
+    # 2 controllers x (2 faults + 2 fault-free runs)
+    assert len(runs) == len(res.runs) == 8
+    for name in ("latency.png", "false_alarms.png", "tracking_rms.png"):
+        assert (out / name).stat().st_size > 10_000
+    thresholds = json.loads((out / "thresholds.json").read_text())
+    for ctrl in ("ours", "computed_torque"):
+        cell = thresholds["sec5"]["1000.0"][ctrl]
+        assert set(cell) == set(campaign.DETECTORS)
+        assert all(v > 0 for per in cell.values() for v in per.values())
+    assert len(res.summary) == 2 * len(campaign.DETECTORS)
+
+
+def test_ours_detects_both_section_v_faults(result):
+    res, _ = result
+    faults = [r for r in res.runs if r["controller"] == "ours" and r["kind"] == "fault"]
+    assert len(faults) == 2
+    for r in faults:
+        latency = r["detectors"]["ours"]["latency_s"]
+        assert latency is not None and latency <= 0.020, r["case"]
+        assert r["detectors"]["ours"]["false_alarms"] == 0
+        assert not r["detectors"]["ours"]["isolation_error"]
+    assert row(res.summary, "ours", "ours")["detection_rate"] == 1.0
+
+
+def test_momentum_observer_detects_the_joint_1_fault(result):
+    res, _ = result
+    for ctrl in ("ours", "computed_torque"):
+        (r,) = [x for x in res.runs if x["controller"] == ctrl and x["kind"] == "fault"
+                and x["case"]["module"] == "m1"]
+        latency = r["detectors"]["gmo"]["latency_s"]
+        assert latency is not None and latency <= 0.1
+
+
+def test_no_false_alarm_on_fault_free_runs_with_own_calibration(result):
+    res, _ = result
+    free = [r for r in res.runs if r["kind"] != "fault" and r["controller"] == "ours"]
+    assert {r["kind"] for r in free} == {"payload", "offset_drift"}
+    for r in free:
+        assert r["detectors"]["tracking_error"]["false_alarms"] == 0, r["kind"]
+        assert r["detectors"]["ours"]["false_alarms"] == 0, r["kind"]
+    summary = row(res.summary, "ours", "tracking_error")
+    assert summary["false_alarms_per_hour"] == 0.0 and summary["fault_free_hours"] > 0
+
+
+def test_cli_parses_the_campaign_command():
+    args = cli.build_parser().parse_args(["campaign", "--quick", "--out", "x"])
+    assert args.func is cli.cmd_campaign and args.quick and args.out == "x"
+    assert args.workers == 2
