@@ -134,7 +134,7 @@ class JointModuleNode(Node):
                                               protocol.COMMAND_QOS)
         self._fault_pub = self.create_publisher(Bool, protocol.FAULT, protocol.LATCHED_QOS)
         self._residual_pub = self.create_publisher(JointState, protocol.RESIDUAL,
-                                                   protocol.STREAM_QOS)
+                                                   protocol.RECORD_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, protocol.DIAGNOSTICS, 10)
         self.create_subscription(JointState, protocol.ENCODER, self._on_encoder,
                                  protocol.STREAM_QOS)

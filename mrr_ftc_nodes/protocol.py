@@ -68,6 +68,12 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=MAX_MODULES,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 
+# The per-step record stream (``residual``) is read by recorders that may lag behind a fast
+# lockstep run: a deep history on both ends so a burst is not overwritten before it is read.
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
 # The command stream also proves the module is alive (liveliness lease, see module docstring).
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=MAX_MODULES,
                          reliability=ReliabilityPolicy.RELIABLE,

@@ -30,7 +30,7 @@ class StepRecorder:
         for name in self.modules:
             node.create_subscription(JointState, protocol.topic(name, protocol.RESIDUAL),
                                      lambda msg, n=name: self._on_residual(n, msg),
-                                     protocol.STREAM_QOS)
+                                     protocol.RECORD_QOS)
 
     def _on_residual(self, module: str, msg: JointState) -> None:
         v = protocol.residual_values(msg)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -55,12 +56,20 @@ class Recorder:
 
 
 def _rising_edges(t: np.ndarray, flag: np.ndarray) -> list[float]:
-    f = np.nan_to_num(flag) > 0.5
+    """Times where the flag goes up; samples without a value (NaN: a step the module did not
+    answer) are skipped, so a gap neither clears nor raises the flag."""
+    known = np.isfinite(flag)
+    t, f = t[known], flag[known] > 0.5
     edges = np.flatnonzero(f[1:] & ~f[:-1]) + 1
     out = [float(t[i]) for i in edges]
     if f.size and f[0]:
         out.insert(0, float(t[0]))
     return out
+
+
+def _last_finite(x: np.ndarray) -> float | None:
+    finite = x[np.isfinite(x)]
+    return float(finite[-1]) if finite.size else None
 
 
 def _max_abs(x: np.ndarray) -> float | None:
@@ -101,7 +110,8 @@ def compute_metrics(rec: Recorder, *, onsets: dict[str, list[float]],
         k_err_5s = []
         for onset in mod_onsets:
             idx = np.searchsorted(t, onset + 5.0)
-            k_err_5s.append(float(abs(k_hat[idx] - k_true[idx])) if idx < t.size else None)
+            err_5s = abs(k_hat[idx] - k_true[idx]) if idx < t.size else math.nan
+            k_err_5s.append(float(err_5s) if math.isfinite(err_5s) else None)
         threshold = thresholds[name]
         finite_err = err[np.isfinite(err)]
         result[name] = {
@@ -118,7 +128,7 @@ def compute_metrics(rec: Recorder, *, onsets: dict[str, list[float]],
             "detections_s": detections,
             "detection_latency_s": latencies,
             "false_alarms": false_alarms,
-            "actuator_effectiveness_estimate_final": float(k_hat[-1]),
+            "actuator_effectiveness_estimate_final": _last_finite(k_hat),
             "actuator_effectiveness_error_5s_after_onsets": k_err_5s,
         }
     if extra:
