@@ -1,0 +1,133 @@
+"""ROS figures: lockstep steps per second with N module processes, realtime late-command
+rate, and the time from SIGKILL of a module process to the bridge noticing it.
+
+    make bench-ros     (or: .venv/bin/python bench/bench_lockstep.py [--seconds S])
+
+The bridge runs in this process (its summary is read directly); every module is its own
+process (`python -m mrr_ftc_nodes.joint_module_node`), as in the demo. Chains of 6 and 12
+modules copy the Section V module entries. Prints figures; asserts nothing.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import rclpy
+import yaml
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+
+from mrr_sim_bridge import scenario as scenario_mod
+from mrr_sim_bridge.bridge_node import BridgeNode
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def chain_raw(n: int, duration: float, rate: float) -> dict:
+    raw = scenario_mod.load_raw(ROOT / "config/scenarios/paper_sec5.yaml")
+    base = raw["modules"]
+    raw["modules"] = []
+    for i in range(n):
+        m = copy.deepcopy(base[min(i, len(base) - 1)])
+        m["name"] = f"m{i + 1}"
+        raw["modules"].append(m)
+    raw.pop("thresholds_file", None)
+    raw.update(duration=duration, control_rate=rate, events=[])
+    raw["physics_rate"] = max(rate, 2000.0)
+    return raw
+
+
+def start_modules(raw: dict, folder: Path) -> list[subprocess.Popen]:
+    scen_file = folder / "scenario.yaml"
+    scen_file.write_text(yaml.safe_dump(raw))
+    scen = scenario_mod.load(scen_file)
+    params = folder / "params.yaml"
+    params.write_text(scenario_mod.params_file_text(scen, str(scen_file)))
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    return [subprocess.Popen([sys.executable, "-m", "mrr_ftc_nodes.joint_module_node",
+                              "--ros-args", "-p", f"module:={name}", "--params-file",
+                              str(params), "-p", "use_sim_time:=true", "--log-level", "error"],
+                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            for name in scen.names]
+
+
+def stop(procs):
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def run_bridge(raw: dict, *, mode: str = "lockstep", kill_at: float | None = None,
+               wall_limit: float = 600.0) -> tuple[dict, float | None]:
+    """Run one bridge with module processes; return its summary and the SIGKILL time."""
+    with tempfile.TemporaryDirectory() as tmp:
+        procs = start_modules(raw, Path(tmp))
+        scen = scenario_mod.from_dict(raw)
+        rclpy.init()
+        bridge = BridgeNode(scenario=scen, parameter_overrides=[
+            Parameter("mode", value=mode), Parameter("start_timeout", value=60.0)])
+        ex = SingleThreadedExecutor()
+        ex.add_node(bridge)
+        killed = None
+        deadline = time.monotonic() + wall_limit
+        try:
+            while not bridge.done and time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.05)
+                if kill_at is not None and killed is None and bridge.core.k * \
+                        scen.control_period >= kill_at:
+                    os.kill(procs[-1].pid, signal.SIGKILL)
+                    killed = time.monotonic()
+            return bridge.core.summary(), killed
+        finally:
+            ex.shutdown()
+            bridge.destroy_node()
+            rclpy.try_shutdown()
+            stop(procs)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="simulated s per run")
+    parser.add_argument("--sizes", type=int, nargs="*", default=[3, 6, 12])
+    args = parser.parse_args()
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 90))
+    print(f"lockstep, 1 kHz control, {args.seconds:g} s simulated, one process per module:")
+    print(f"  {'modules':>7} {'steps/s':>8} {'missed':>7}")
+    for n in args.sizes:
+        summary, _ = run_bridge(chain_raw(n, args.seconds, 1000.0))
+        missed = sum(c["missed"] for c in summary["counters"].values())
+        print(f"  {n:7d} {summary['steps_per_s']:8.0f} {missed:7d}", flush=True)
+    print("realtime mode, 3 module processes, late or missing commands:")
+    for rate in (1000.0, 500.0):
+        summary, _ = run_bridge(chain_raw(3, args.seconds, rate), mode="realtime")
+        counters = summary["counters"].values()
+        late = sum(c["late"] + c["missed"] for c in counters)
+        total = sum(c["accepted"] + c["late"] + c["missed"] for c in counters)
+        print(f"  {rate:6.0f} Hz: {late} of {total} commands late or missing "
+              f"({100.0 * late / max(1, total):.2f} %), {summary['steps_per_s']:.0f} steps/s",
+              flush=True)
+    summary, killed = run_bridge(chain_raw(3, args.seconds, 1000.0), kill_at=args.seconds / 2)
+    lost = [r for r in summary["reconfigurations"] if r["kind"] == "lost"]
+    if killed is not None and lost:
+        print(f"SIGKILL -> bridge notice: {1e3 * (lost[0]['wall'] - killed):.0f} ms "
+              f"(liveliness lease 200 ms)")
+    else:
+        print("SIGKILL -> bridge notice: not observed")
+
+
+if __name__ == "__main__":
+    main()

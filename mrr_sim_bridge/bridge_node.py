@@ -1,0 +1,490 @@
+"""ROS 2 simulation bridge node ``/mrr/sim_bridge``: the chain physics behind the module topics.
+
+Publishes ``/clock`` and, per attached module ``m``, ``/mrr/<m>/encoder`` and
+``/mrr/<m>/torque`` stamped with t_k = k dt; subscribes ``/mrr/<m>/command``
+(``protocol.COMMAND_QOS``, liveliness-changed events) and steps the plant of
+:class:`~mrr_sim_bridge.bridge_core.BridgeCore`, which holds all the logic (lockstep /
+realtime step state machine, counters, detach policies). The shell here only moves messages:
+
+* lockstep: the command callback that completes step k finishes it and publishes step k+1
+  at once; a steady-clock timer (100 Hz) starts the run, expires steps after
+  ``step_timeout`` and polls the live set; a guard condition continues stepping when no
+  module has to be awaited, so no callback ever blocks or loops for long;
+* realtime: a steady-clock timer at control_rate * realtime_factor finishes and begins a
+  step per tick.
+
+A module is noticed lost through the liveliness of its command writer (lease
+``protocol.LIVELINESS_LEASE_S``) and live once that writer is alive and the bridge's encoder
+and torque writers matched its readers (:class:`~mrr_sim_bridge.bridge_core.LiveSet`).
+
+Run-time changes: parameters ``fault.<module>`` (K_tau, 0..1) and ``payload_mass`` (kg),
+e.g. through the SetParameters service of ``/mrr/sim_bridge``; applied at the next step.
+
+    python -m mrr_sim_bridge.bridge_node --ros-args -p scenario:=config/scenarios/paper_sec5.yaml
+"""
+from __future__ import annotations
+
+import datetime
+import sys
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+from mrr_ftc_nodes import protocol
+from mrr_ftc_nodes.core.params import ConfigError
+from mrr_sim_bridge import scenario as scenario_mod
+from mrr_sim_bridge.bridge_core import (
+    FAULT_PREFIX,
+    PARAMETERS,
+    BridgeCore,
+    LiveSet,
+    ParamSpec,
+    Phase,
+    StepSamples,
+    check_choice,
+    runtime_parameters,
+)
+
+NODE_NAME = "sim_bridge"
+NAMESPACE = protocol.NAMESPACE_ROOT
+CLOCK_TOPIC = "/clock"
+CLOCK_QOS = QoSProfile(depth=1)
+TICK_S = 0.01            # housekeeping timer: start, step_timeout, live-set polling
+DIAG_PERIOD_S = 1.0
+BATCH_STEPS = 64         # steps one callback may take when nothing has to be awaited
+
+
+def _wall_str(wall_time: float) -> str:
+    return datetime.datetime.fromtimestamp(wall_time).strftime("%H:%M:%S.%f")[:-3]
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The ParameterDescriptor of a schema entry (description, read_only, range)."""
+    d = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+    if spec.choices:
+        d.additional_constraints = f"one of: {', '.join(spec.choices)}"
+    if spec.low is not None and isinstance(spec.default, float):
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                     to_value=float(spec.high), step=0.0)]
+    if spec.string_array:
+        d.type = ParameterType.PARAMETER_STRING_ARRAY
+    return d
+
+
+class BridgeNode(Node):
+    """The simulation bridge; ``core`` (BridgeCore), ``summary`` and ``done`` for tests.
+
+    ``scenario``: a Scenario object to use instead of the ``scenario`` parameter (in-process
+    use and tests); ``record``: keep the per-step history in ``core.history``.
+    """
+
+    def __init__(self, *, scenario: scenario_mod.Scenario | None = None, record: bool = False,
+                 **kwargs):
+        super().__init__(NODE_NAME, namespace=NAMESPACE, **kwargs)
+        p = self._declare_static(scenario)
+        self.scenario = scenario if scenario is not None else scenario_mod.load(p["scenario"])
+        for spec in runtime_parameters(self.scenario):
+            self._declare(spec)
+        spec = next(s for s in PARAMETERS if s.string_array)    # wait_for_modules
+        wait_for = tuple(self._declare(spec, list(self.scenario.names)))
+        unknown = [m for m in wait_for if m not in self.scenario.names]
+        if unknown:
+            raise ConfigError(f"wait_for_modules: {', '.join(unknown)} not in the scenario "
+                              f"({', '.join(self.scenario.names)})")
+        try:
+            self.core = BridgeCore(self.scenario, mode=p["mode"], policy=p["detach_policy"],
+                                   step_timeout=p["step_timeout"], duration=p["duration"],
+                                   record=record)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from exc
+        self.wait_for = wait_for
+        self.start_timeout = p["start_timeout"]
+        self.realtime_factor = p["realtime_factor"]
+        self.exit_on_done = p["exit_on_done"]
+        self.done = False
+        self.summary: dict | None = None
+        self.live_set = LiveSet(self.scenario.names)
+        self._prefix: bytes | None = None
+        self._local = dict.fromkeys(self.scenario.names, 0)
+        self._created = time.monotonic()
+        self._diag_mark = (0, self._created)
+        self._steps_per_s = 0.0
+
+        # Every QoS event handler is re-added to the wait set at each spin (measured: it was
+        # the largest cost per step), so only the liveliness events are subscribed; match
+        # counts are polled by the housekeeping tick.
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, CLOCK_QOS,
+                                                event_callbacks=quiet)
+        self._diag_pub = self.create_publisher(DiagnosticArray, protocol.DIAGNOSTICS, 10,
+                                               event_callbacks=quiet)
+        self._enc_pub, self._tq_pub, self._cmd_sub = {}, {}, {}
+        for m in self.scenario.names:
+            self._enc_pub[m] = self.create_publisher(
+                JointState, protocol.topic(m, protocol.ENCODER), protocol.STREAM_QOS,
+                event_callbacks=quiet)
+            self._tq_pub[m] = self.create_publisher(
+                WrenchStamped, protocol.topic(m, protocol.TORQUE), protocol.STREAM_QOS,
+                event_callbacks=quiet)
+            self._cmd_sub[m] = self.create_subscription(
+                JointState, protocol.topic(m, protocol.COMMAND), self._command_cb(m),
+                protocol.COMMAND_QOS,
+                event_callbacks=SubscriptionEventCallbacks(
+                    liveliness=self._liveliness_cb(m), use_default_callbacks=False))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._kick = self.create_guard_condition(self._on_kick)
+        self._tick_timer = self.create_timer(TICK_S, self._on_tick, clock=steady)
+        self._diag_timer = self.create_timer(DIAG_PERIOD_S, self._publish_diagnostics,
+                                             clock=steady)
+        self._rt_timer = None
+        if self.core.mode == "realtime":
+            period = 1.0 / (self.scenario.control_rate * self.realtime_factor)
+            self._rt_timer = self.create_timer(period, self._on_realtime_tick, clock=steady,
+                                               autostart=False)
+        self.get_logger().info(
+            f"scenario '{self.scenario.name}': {len(self.scenario.names)} modules "
+            f"({', '.join(self.scenario.names)}), {self.scenario.control_rate:g} Hz control, "
+            f"{self.scenario.physics_rate:g} Hz physics, {self.core.n_steps} steps, mode "
+            f"{self.core.mode}, detach_policy {self.core.policy}; waiting for "
+            f"{', '.join(wait_for)}")
+
+    def destroy_node(self) -> None:
+        core = getattr(self, "core", None)
+        if core is not None and core.plant is not None:
+            core.plant.close()
+        super().destroy_node()
+
+    # ------------------------------------------------------------------ parameters
+    def _declare_static(self, scenario) -> dict:
+        out = {}
+        for spec in PARAMETERS:
+            if spec.string_array:     # default from the scenario: declared once it is loaded
+                continue
+            value = self._declare(spec)
+            reason = check_choice(spec, value)
+            if reason:
+                raise ConfigError(reason)
+            out[spec.name] = value
+        if scenario is None and not out["scenario"]:
+            raise ConfigError("scenario: parameter required (path of a scenario YAML), e.g. "
+                              "--ros-args -p scenario:=config/scenarios/paper_sec5.yaml")
+        return out
+
+    def _declare(self, spec: ParamSpec, default=None):
+        """Declare from the schema; an integer override of a float parameter is taken as a
+        float (``-p duration:=10``); a refused value becomes a ConfigError naming it."""
+        default = spec.default if default is None else default
+        given = self._parameter_overrides.get(spec.name)
+        if isinstance(default, float) and given is not None \
+                and given.type_ is Parameter.Type.INTEGER:
+            self._parameter_overrides[spec.name] = Parameter(spec.name, value=float(given.value))
+        try:
+            return self.declare_parameter(spec.name, default, descriptor(spec)).value
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            value = given.value if given is not None else default
+            rule = (f"in [{spec.low:g}, {spec.high:g}]" if spec.low is not None
+                    else f"of type {type(default).__name__}")
+            raise ConfigError(f"{spec.name}: must be {rule}, got {value!r}") from exc
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        core = self.core
+        actions = []
+        for prm in params:
+            name, value = prm.name, prm.value
+            if name.startswith(FAULT_PREFIX):
+                module = name[len(FAULT_PREFIX):]
+                reason = core.check_fault(module, value)
+                actions.append(lambda m=module, v=value: core.request_fault(m, v))
+            elif name == "payload_mass":
+                reason = core.check_payload(value)
+                actions.append(lambda v=value: core.request_payload(v))
+            elif name == "step_timeout":
+                reason = "" if isinstance(value, float) and value > 0.0 else \
+                    f"step_timeout: must be > 0 s, got {value!r}"
+                actions.append(lambda v=value: setattr(core, "step_timeout", v))
+            else:
+                reason = ""
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        for action in actions:
+            action()
+        for prm in params:
+            if prm.name.startswith(FAULT_PREFIX) or prm.name == "payload_mass":
+                self.get_logger().info(f"{prm.name} := {prm.value} from step {core.k + 1} "
+                                       f"(t_sim {core.t + core.dt:.3f} s)")
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ callbacks
+    def _liveliness_cb(self, module: str):
+        def cb(info) -> None:
+            now = time.monotonic()
+            self._poll_counts_of(module, now)   # a new writer is counted before it is judged
+            self.live_set.on_liveliness(module, info.alive_count, info.not_alive_count, now)
+            self._poll_live(now)
+        return cb
+
+    def _poll_counts(self, now: float) -> None:
+        """Match counts of every module's command reader and stream writers -> live set."""
+        for m in self.scenario.names:
+            self._poll_counts_of(m, now)
+
+    def _poll_counts_of(self, m: str, now: float) -> None:
+        writers = self._cmd_sub[m].get_publisher_count()
+        if writers != self.live_set.writers(m):
+            prefix = self._participant_prefix()
+            topic = protocol.topic(m, protocol.COMMAND)
+            self._local[m] = sum(1 for i in self.get_publishers_info_by_topic(topic)
+                                 if bytes(i.endpoint_gid)[:12] == prefix)
+        self.live_set.on_counts(m, writers, self._local[m],
+                                {"encoder": self._enc_pub[m].get_subscription_count(),
+                                 "torque": self._tq_pub[m].get_subscription_count()}, now)
+
+    def _participant_prefix(self) -> bytes:
+        """GUID prefix (12 bytes) of this node's DDS participant, from its own writer."""
+        if self._prefix is None:
+            topic = protocol.topic(self.scenario.names[0], protocol.ENCODER)
+            for i in self.get_publishers_info_by_topic(topic):
+                if i.node_name == NODE_NAME and i.node_namespace == NAMESPACE:
+                    self._prefix = bytes(i.endpoint_gid)[:12]
+        return self._prefix or b""
+
+    def _command_cb(self, module: str):
+        core = self.core
+
+        def cb(msg: JointState) -> None:
+            core.offer_command(module, protocol.stamp_key(msg.header.stamp), msg.name,
+                               msg.effort, time.monotonic())
+            if core.mode == "lockstep" and core.complete:
+                self._advance()
+        return cb
+
+    def _poll_live(self, now: float) -> None:
+        core, log = self.core, self.get_logger()
+        records = []
+        for module, live in self.live_set.poll(now):
+            if self.done:          # the modules going away after the run: not a change
+                continue
+            if core.phase is Phase.WAITING:
+                core.set_live(module, live, now, time.time())
+                log.info(f"module {module} {'live' if live else 'gone again'} (waiting)")
+                continue
+            rec = core.set_live(module, live, now, time.time())
+            if rec is None and not live and module in core.suspects:
+                log.info(f"module {module}: liveliness lost after it answered step {core.k}; "
+                         "lost unless it answers the next step", throttle_duration_sec=1.0)
+            if rec is not None:
+                records.append(rec)
+        records += core.check_suspects(now)
+        for rec in records:
+            module, live = rec.module, rec.kind == "live"
+            when = (f"t_sim {rec.sim_t:.3f} s (step {rec.step}), wall {_wall_str(rec.wall_time)}")
+            if live:
+                log.info(f"module {module} live at {when}; attached once it answers a sample"
+                         + (" -- not attached: its hardware was detached"
+                            if module in core.detached else ""))
+            else:
+                silent = ("" if rec.notice_latency_s is None
+                          else f", {1e3 * rec.notice_latency_s:.0f} ms after its last command")
+                log.warn(f"module {module} lost at {when}{silent}; detach_policy "
+                         f"{core.policy}")
+        if core.mode == "lockstep" and core.complete:
+            self._advance()
+
+    def _on_tick(self) -> None:
+        now = time.monotonic()
+        self._poll_counts(now)
+        self._poll_live(now)
+        core = self.core
+        if core.phase is Phase.WAITING:
+            missing = [m for m in self.wait_for if m not in core.live]
+            waited = now - self._created
+            if not missing or (self.start_timeout > 0.0 and waited >= self.start_timeout):
+                if missing:
+                    self.get_logger().warn(
+                        f"start_timeout ({self.start_timeout:g} s): starting without "
+                        f"{', '.join(missing)} (detach_policy {core.policy})")
+                self._start(now)
+            else:
+                self.get_logger().info(f"waiting for {', '.join(missing)}",
+                                       throttle_duration_sec=5.0)
+        elif core.mode == "lockstep" and core.phase is Phase.AWAITING and core.expired(now):
+            self.get_logger().warn(
+                f"step {core.k} (t_sim {core.t:.3f} s): no command from "
+                f"{', '.join(sorted(core.awaiting))} within {core.step_timeout:g} s; holding "
+                "the last command", throttle_duration_sec=1.0)
+            self._advance(force=True)
+
+    def _start(self, now: float) -> None:
+        core = self.core
+        core.start(now)
+        self.get_logger().info(f"starting with live modules {', '.join(sorted(core.live))}")
+        if self._rt_timer is not None:
+            self._begin()
+            self._rt_timer.reset()
+        else:
+            self._advance_from_idle()
+
+    # ------------------------------------------------------------------ stepping
+    def _begin(self) -> StepSamples | None:
+        """begin_step and publish its /clock and samples; None when the run is over."""
+        step = self.core.begin_step(time.monotonic())
+        if step is None:
+            self._on_done()
+            return None
+        stamp = protocol.to_stamp(step.t)
+        self._clock_pub.publish(ClockMsg(clock=stamp))
+        t = step.t
+        for s in step.samples:
+            self._enc_pub[s.name].publish(protocol.encoder_msg(s.name, t, s.q, s.qdot))
+            self._tq_pub[s.name].publish(protocol.torque_msg(s.name, t, s.tau_s))
+        return step
+
+    def _advance(self, force: bool = False) -> None:
+        """Lockstep: finish the current step if complete (or forced by the timeout) and begin
+        the next; continue (a bounded number of steps) while steps complete at once."""
+        core = self.core
+        if core.mode != "lockstep" or core.phase is not Phase.AWAITING:
+            return
+        if not (core.complete or force):
+            return
+        core.finish_step()
+        self._advance_from_idle()
+
+    def _advance_from_idle(self) -> None:
+        core = self.core
+        for _ in range(BATCH_STEPS):
+            if self._begin() is None or not core.complete:
+                return
+            core.finish_step()                  # nothing to await (no live module)
+        self._kick.trigger()                    # continue from the executor, later
+
+    def _on_kick(self) -> None:
+        if self.core.phase is Phase.IDLE:
+            self._advance_from_idle()
+
+    def _on_realtime_tick(self) -> None:
+        core = self.core
+        if core.phase is Phase.AWAITING:
+            core.finish_step()                  # who did not answer holds: a miss
+        if core.phase is Phase.IDLE:
+            self._begin()
+
+    def _on_done(self) -> None:
+        if self.done:
+            return
+        self.done = True
+        if self._rt_timer is not None:
+            self._rt_timer.cancel()
+        self.summary = self.core.summary()
+        self._log_summary(self.summary)
+        self._publish_diagnostics()
+
+    def _log_summary(self, s: dict) -> None:
+        lines = [f"done: {s['steps']} steps ({s['sim_time_s']:.3f} s simulated) in "
+                 f"{s['wall_time_s']:.2f} s wall = {s['steps_per_s'] or 0.0:.0f} steps/s, "
+                 f"mode {s['mode']}, detach_policy {s['detach_policy']}"]
+        for m, c in s["counters"].items():
+            lines.append(f"  {m}: " + ", ".join(f"{k} {v}" for k, v in c.items()))
+        for r in s["reconfigurations"]:
+            latency = r["notice_latency_s"]
+            silent = ("" if latency is None
+                      else f", noticed {1e3 * latency:.0f} ms after its last command")
+            lines.append(f"  {r['module']} {r['kind']} at t_sim {r['sim_t']:.3f} s "
+                         f"(wall {_wall_str(r['wall_time'])}){silent}: {r['action']}")
+        self.get_logger().info("\n".join(lines))
+
+    # ------------------------------------------------------------------ diagnostics
+    def _foreign_publishers(self) -> list[str]:
+        """Our sample topics with a publisher other than us: another bridge on this
+        ROS_DOMAIN_ID, which breaks the lockstep silently, so it is reported."""
+        return [topic for topic in (protocol.topic(m, protocol.ENCODER)
+                                    for m in self.scenario.names)
+                if self.count_publishers(topic) > 1]
+
+    def _publish_diagnostics(self) -> None:
+        core = self.core
+        foreign = self._foreign_publishers()
+        if foreign:
+            self.get_logger().error(f"another publisher on {', '.join(foreign)}: is another "
+                                    "sim_bridge running on this ROS_DOMAIN_ID?",
+                                    throttle_duration_sec=10.0)
+        now = time.monotonic()
+        k0, w0 = self._diag_mark
+        if now > w0 and core.phase is not Phase.WAITING:
+            self._steps_per_s = (core.k - k0) / (now - w0)
+        self._diag_mark = (core.k, now)
+        missing = [m for m in core.plant_names if m not in core.live]
+        counters = {m: c.as_dict() for m, c in core.counters.items()}
+        level = DiagnosticStatus.OK
+        message = core.phase.value
+        if missing or core.detached:
+            level = DiagnosticStatus.WARN
+            message += f"; not live: {', '.join(missing + core.detached)}"
+        if foreign:
+            level = DiagnosticStatus.ERROR
+            message += f"; another publisher on {', '.join(foreign)}"
+        values = [("step", core.k), ("sim_time_s", f"{core.t:.6f}"),
+                  ("steps_per_s", f"{self._steps_per_s:.1f}"),
+                  ("mode", core.mode), ("detach_policy", core.policy),
+                  ("live", ",".join(sorted(core.live))),
+                  ("attached", ",".join(core.attached)),
+                  ("probation", ",".join(sorted(core.probation))),
+                  ("locked", ",".join(m for m, v in core.locked.items() if v)),
+                  ("detached", ",".join(core.detached)),
+                  ("reconfigurations", len(core.reconfigurations)),
+                  ("payload_mass_kg", core.payload_mass)]
+        values += [(f"{m}.k_tau", core.k_true[m]) for m in core.names]
+        values += [(f"{m}.{k}", v) for m, c in counters.items() for k, v in c.items()]
+        status = DiagnosticStatus(level=level, name=NODE_NAME, message=message,
+                                  hardware_id=f"sim:{self.scenario.name}",
+                                  values=[KeyValue(key=k, value=str(v)) for k, v in values])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+
+def main(args=None) -> int:
+    """``python -m mrr_sim_bridge.bridge_node --ros-args -p scenario:=FILE``."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = BridgeNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not (node.done and node.exit_on_done):
+            executor.spin_once(timeout_sec=0.1)
+    except ConfigError as exc:
+        rclpy.logging.get_logger(NODE_NAME).error(str(exc))
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+

@@ -1,0 +1,478 @@
+"""The bridge's ROS-free core: step state machine against runner.run, command verdicts and
+counters, misses, policies (brake, limp, detach), run-time changes, live-set bookkeeping."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mrr_sim_bridge import runner, scenario
+from mrr_sim_bridge.bridge_core import (
+    COUNTER_FIELDS,
+    PARAMETERS,
+    BridgeCore,
+    LiveSet,
+    Phase,
+    Verdict,
+    check_choice,
+    runtime_parameters,
+    stamp_key_of,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / "config/scenarios/paper_sec5.yaml"
+ROS_PACKAGES = ("rclpy", "std_msgs", "sensor_msgs", "geometry_msgs", "builtin_interfaces",
+                "rcl_interfaces", "rosgraph_msgs", "diagnostic_msgs")
+
+
+def scen(duration=0.05, **changes) -> scenario.Scenario:
+    raw = scenario.load_raw(SCENARIO)
+    raw["duration"] = duration
+    raw.update(changes)
+    return scenario.from_dict(raw)
+
+
+def make_core(s=None, live=("m1", "m2", "m3"), **kwargs) -> BridgeCore:
+    core = BridgeCore(s or scen(), record=True, **kwargs)
+    for m in live:
+        core.set_live(m, True, now=0.0)
+    core.start(now=0.0)
+    return core
+
+
+def answer(core, step, cores=None, only=None, value=1.0):
+    """Every attached module (or ``only``) answers the step (from its core if given)."""
+    for smp in step.samples:
+        if only is not None and smp.name not in only:
+            continue
+        tau = value
+        if cores is not None:
+            tau = cores[smp.name].step(step.t, smp.q, smp.qdot, smp.tau_s).tau_c
+        assert core.offer_command(smp.name, step.key, [smp.name], [tau], now=0.0) \
+            is Verdict.ACCEPTED
+
+
+def run_all(core, cores=None):
+    while (step := core.begin_step(now=0.0)) is not None:
+        answer(core, step, cores)
+        assert core.complete
+        core.finish_step()
+
+
+# ---------------------------------------------------------------------------- determinism
+def test_lockstep_loop_equals_runner_run_exactly():
+    s = scen(1.5, events=[{"t": 0.7, "module": "m2", "actuator_effectiveness": 0.4},
+                          {"t": 0.9, "module": "m3", "torque_sensor_offset": 0.5},
+                          {"t": 1.0, "payload_mass": 1.0}])
+    reference = runner.run(s, plots=False)
+    core = make_core(s)
+    run_all(core, dict(zip(s.names, runner.build_cores(s), strict=True)))
+    q = np.asarray(core.history["q"])
+    for i, name in enumerate(s.names):
+        assert np.array_equal(q[:, i], reference.recorder.series(name, "q"))
+        assert np.array_equal(np.asarray(core.history["tau_c"])[:, i],
+                              reference.recorder.series(name, "tau_c"))
+        assert np.array_equal(np.asarray(core.history["k_true"])[:, i],
+                              reference.recorder.series(name, "k_true"))
+    assert core.phase is Phase.DONE and core.k == reference.recorder.size == 1501
+    assert core.plant.payload_mass == 1.0 and core.sensor_offsets == {"m3": 0.5}
+    rec = core.recorder()
+    np.testing.assert_array_equal(rec.series("m1", "q_d"), reference.recorder.series("m1", "q_d"))
+
+
+def test_duration_overrides_the_scenario_and_counts_steps_like_the_runner():
+    core = make_core(scen(1.0), duration=0.02)
+    run_all(core)
+    assert core.n_steps == 21 and core.k == 21
+    s = core.summary()
+    assert s["steps"] == 21 and s["counters"]["m1"]["accepted"] == 21
+    assert set(s["counters"]["m1"]) == set(COUNTER_FIELDS)
+
+
+# ---------------------------------------------------------------------------- verdicts
+def test_command_verdicts_and_counters():
+    core = make_core()
+    first = core.begin_step(now=0.0)
+    answer(core, first)
+    core.finish_step()
+    step = core.begin_step(now=0.0)
+    key = step.key
+    offer = core.offer_command
+    assert offer("m1", first.key, ["m1"], [1.0]) is Verdict.LATE
+    assert offer("m1", key + 1, ["m1"], [1.0]) is Verdict.WRONG_STAMP      # off the grid
+    assert offer("m1", key + 1_000_000, ["m1"], [1.0]) is Verdict.WRONG_STAMP  # future step
+    assert offer("m1", key, ["m2"], [1.0]) is Verdict.INVALID
+    assert offer("m1", key, ["m1"], [1.0, 2.0]) is Verdict.INVALID
+    assert offer("m1", key, ["m1"], [math.nan]) is Verdict.INVALID
+    assert offer("m1", key, ["m1"], [math.inf]) is Verdict.INVALID
+    assert offer("m1", key, ["m1"], []) is Verdict.INVALID
+    assert offer("m1", key, ["m1"], [2.5]) is Verdict.ACCEPTED
+    assert offer("m1", key, ["m1"], [3.0]) is Verdict.DUPLICATE
+    assert offer("nobody", key, ["nobody"], [1.0]) is Verdict.UNEXPECTED
+    assert core.awaiting == {"m2", "m3"} and not core.complete
+    c = core.counters["m1"].as_dict()
+    assert c == {"accepted": 2, "late": 1, "wrong_stamp": 2, "invalid": 5, "missed": 0,
+                 "duplicate": 1, "unexpected": 0}
+    answer(core, step, only={"m2", "m3"})
+    core.finish_step()
+    assert core.history["tau_c"][-1] == [2.5, 1.0, 1.0]     # the first accepted one applies
+
+
+def test_stamp_key_is_the_rounded_nanosecond():
+    assert stamp_key_of(0.0) == 0
+    assert stamp_key_of(0.001) == 1_000_000
+    assert stamp_key_of(7 * 0.001) == 7_000_000
+    assert stamp_key_of(123.456789) == 123_456_789_000
+
+
+def test_commands_before_start_or_from_a_module_not_attached_are_unexpected():
+    core = BridgeCore(scen(), record=True)
+    core.set_live("m1", True, now=0.0)
+    assert core.offer_command("m1", 0, ["m1"], [1.0]) is Verdict.UNEXPECTED   # waiting
+    core.start(now=0.0)
+    step = core.begin_step(now=0.0)
+    assert step.samples[0].name == "m1" and len(step.samples) == 1
+    assert core.offer_command("m2", step.key, ["m2"], [1.0]) is Verdict.UNEXPECTED
+    assert core.counters["m2"].unexpected == 1
+
+
+def test_timeout_counts_a_miss_and_holds_the_last_command():
+    core = make_core(step_timeout=0.5)
+    step = core.begin_step(now=10.0)
+    answer(core, step, value=2.0)
+    core.finish_step()
+    step = core.begin_step(now=11.0)
+    answer(core, step, only={"m1", "m3"}, value=3.0)
+    assert not core.complete and core.awaiting == {"m2"}
+    assert not core.expired(11.4) and core.expired(11.5)
+    core.finish_step()
+    assert core.counters["m2"].missed == 1 and core.counters["m1"].missed == 0
+    assert core.history["tau_c"][-1] == [3.0, 2.0, 3.0]
+    # its late answer to that step is counted, not applied (lockstep)
+    step = core.begin_step(now=12.0)
+    assert core.offer_command("m2", stamp_key_of(core.dt), ["m2"], [9.0]) is Verdict.LATE
+    answer(core, step, only={"m1", "m3"}, value=3.0)
+    core.finish_step()
+    assert core.history["tau_c"][-1] == [3.0, 2.0, 3.0]
+
+
+def test_realtime_applies_a_late_command_as_the_latest():
+    core = make_core(mode="realtime")
+    step0 = core.begin_step(now=0.0)
+    answer(core, step0, value=1.0)
+    core.finish_step()
+    core.begin_step(now=0.001)
+    core.finish_step()                                      # the tick: nobody answered
+    assert {m: c.missed for m, c in core.counters.items()} == {"m1": 1, "m2": 1, "m3": 1}
+    core.begin_step(now=0.002)
+    assert core.offer_command("m1", stamp_key_of(core.dt), ["m1"], [5.0]) is Verdict.LATE
+    assert core.offer_command("m1", step0.key, ["m1"], [7.0]) is Verdict.LATE  # older: no
+    core.finish_step()
+    assert core.history["tau_c"][-1] == [5.0, 1.0, 1.0]
+
+
+# ---------------------------------------------------------------------------- policies
+def lose(core, module, now=1.0):
+    rec = core.set_live(module, False, now=now, wall_time=100.0)
+    assert rec is not None and rec.kind == "lost"
+    return rec
+
+
+def test_brake_locks_a_lost_module_and_releases_it_on_return():
+    core = make_core()
+    step = core.begin_step(now=0.0)
+    answer(core, step, only={"m1", "m2"}, value=1.0)
+    assert not core.complete
+    rec = lose(core, "m3")
+    assert core.complete                       # no longer awaited: the step completes
+    assert rec.action == "pending"
+    core.finish_step()
+    assert rec.action == "brake" and rec.applied_step == 0 and core.locked["m3"] is True
+    assert core.history["tau_c"][-1] == [1.0, 1.0, 0.0]
+    assert core.counters["m3"].missed == 0
+    step = core.begin_step(now=0.0)
+    assert [s.name for s in step.samples] == ["m1", "m2"]
+    answer(core, step)
+    core.finish_step()
+    q3 = core.plant.true_state()[0][2]
+    for _ in range(5):
+        answer(core, core.begin_step(now=0.0))
+        core.finish_step()
+    assert core.plant.true_state()[0][2] == q3 and core.plant.true_state()[1][2] == 0.0
+    back = core.set_live("m3", True, now=2.0)
+    # probation: its samples go out, it is not awaited, the brake holds until it answers
+    step = core.begin_step(now=0.0)
+    assert [s.name for s in step.samples] == ["m1", "m2", "m3"]
+    assert core.awaiting == {"m1", "m2"} and core.locked["m3"] is True
+    assert back.action == "pending"
+    answer(core, step, only={"m1", "m2"})
+    assert core.complete
+    core.finish_step()
+    step = core.begin_step(now=0.0)                  # its (late) answer to the last step ...
+    assert core.offer_command("m3", stamp_key_of((step.k - 1) * core.dt), ["m3"],
+                              [4.0]) is Verdict.LATE
+    assert core.awaiting == {"m1", "m2"}
+    answer(core, step, only={"m1", "m2"})
+    core.finish_step()
+    assert core.history["tau_c"][-1] == [1.0, 1.0, 0.0]      # not applied: still braked
+    step = core.begin_step(now=0.0)                  # ... proves it gets them: released
+    assert back.action == "release" and core.locked["m3"] is False
+    assert core.awaiting == {"m1", "m2", "m3"} and not core.probation
+    answer(core, step, value=2.0)
+    core.finish_step()
+    assert core.history["tau_c"][-1] == [2.0, 2.0, 2.0]
+    assert [r.kind for r in core.reconfigurations] == ["live"] * 3 + ["lost", "live"]
+
+
+def test_a_module_on_probation_that_never_answers_does_not_stall_the_others():
+    core = make_core(live=("m1", "m2"))
+    answer(core, core.begin_step(now=0.0))
+    core.finish_step()
+    core.set_live("m3", True, now=1.0)
+    for _ in range(5):
+        step = core.begin_step(now=0.0)
+        assert "m3" in {s.name for s in step.samples} and core.awaiting == {"m1", "m2"}
+        answer(core, step, only={"m1", "m2"})
+        core.finish_step()
+    assert core.locked["m3"] is True and core.counters["m3"].missed == 0
+    assert core.summary()["probation"] == ["m3"]
+
+
+def test_limp_gives_zero_torque_and_leaves_the_joint_free():
+    core = make_core(policy="limp")
+    step = core.begin_step(now=0.0)
+    answer(core, step, value=1.0)
+    core.finish_step()
+    lose(core, "m2")
+    answer(core, core.begin_step(now=0.0), value=1.0)
+    core.finish_step()
+    assert core.locked == {"m1": False, "m2": False, "m3": False}
+    assert core.history["tau_c"][-1] == [1.0, 0.0, 1.0]
+    assert core.reconfigurations[-1].action == "limp"
+
+
+def test_detach_rebuilds_the_chain_without_the_module_and_the_links_above():
+    core = make_core(scen(0.5, payload_mass=1.5, events=[
+        {"t": 0.001, "module": "m1", "actuator_effectiveness": 0.7}]), policy="detach")
+    for _ in range(20):
+        answer(core, core.begin_step(now=0.0))
+        core.finish_step()
+    q_before, v_before, _ = core.plant.true_state()
+    step = core.begin_step(now=0.0)
+    answer(core, step, only={"m1"})
+    lose(core, "m2")
+    assert core.complete          # m3's command is not awaited once m2's hardware goes
+    core.finish_step()
+    assert core.plant_names == ["m1"] and core.plant.n == 1
+    assert core.detached == ["m2", "m3"]
+    assert core.plant.payload_mass == 0.0
+    assert core.plant.actuator_effectiveness == [0.7]
+    kinds = {(r.module, r.kind): r.action for r in core.reconfigurations}
+    assert kinds[("m2", "lost")] == "detach"
+    assert kinds[("m3", "detached")] == "detach (distal to m2)"
+    # the state of the remaining joint is carried over: one step away from where it was
+    q_after = core.plant.true_state()[0][0]
+    assert abs(q_after - q_before[0]) < 2 * core.dt * (abs(v_before[0]) + 1.0)
+    step = core.begin_step(now=0.0)
+    assert [s.name for s in step.samples] == ["m1"]
+    assert core.offer_command("m3", step.key, ["m3"], [1.0]) is Verdict.UNEXPECTED
+    assert core.set_live("m2", True, now=5.0).action == "none (hardware detached)"
+    answer(core, step)
+    core.finish_step()
+    assert core.begin_step(now=0.0).samples[0].name == "m1" and core.attached == ("m1",)
+    core.finish_step()
+    run_all(core)                                          # the truncated chain runs on
+    assert core.phase is Phase.DONE
+
+
+def test_detaching_the_base_module_leaves_no_plant_and_time_runs_on():
+    core = make_core(policy="detach")
+    core.begin_step(now=0.0)
+    lose(core, "m1")
+    core.finish_step()
+    assert core.plant is None and core.detached == ["m1", "m2", "m3"]
+    run_all(core)
+    assert core.k == core.n_steps and core.locked == {}
+
+
+def test_a_module_never_live_gets_the_policy_from_the_first_step():
+    core = make_core(live=("m1", "m2"))
+    answer(core, core.begin_step(now=0.0))
+    core.finish_step()
+    assert core.locked["m3"] is True
+    assert core.reconfigurations[-1].kind == "absent"
+    assert core.reconfigurations[-1].action == "brake"
+
+
+def test_notice_latency_is_the_wall_time_since_the_last_command():
+    core = make_core()
+    step = core.begin_step(now=0.0)
+    answer(core, step)
+    core.finish_step()
+    core.begin_step(now=0.0)
+    assert core.offer_command("m3", step.key, ["m3"], [0.0], now=4.0) is Verdict.LATE
+    assert lose(core, "m3", now=4.19).notice_latency_s == pytest.approx(0.19)
+
+
+def test_a_loss_noticed_after_the_module_answered_is_only_suspected():
+    core = make_core()
+    step = core.begin_step(now=0.0)
+    answer(core, step, only={"m1", "m2"})
+    assert core.set_live("m2", False, now=0.2, wall_time=50.0) is None   # false alarm?
+    assert core.suspects == {"m2"} and "m2" in core.live
+    assert core.check_suspects(now=1.0) == []          # no grace before its next step
+    answer(core, step, only={"m3"})
+    core.finish_step()
+    step = core.begin_step(now=1.0)
+    assert core.awaiting == {"m1", "m2", "m3"}
+    answer(core, step)                                  # it answers: alive after all
+    assert not core.suspects and core.check_suspects(now=5.0) == []
+    core.finish_step()
+    assert [r.kind for r in core.reconfigurations] == ["live"] * 3 and not core.locked["m2"]
+    # the same, but it does not answer: lost with the times of the first notice
+    step = core.begin_step(now=2.0)
+    answer(core, step, only={"m2"})
+    core.set_live("m2", False, now=2.2, wall_time=60.0)
+    answer(core, step, only={"m1", "m3"})
+    core.finish_step()
+    step = core.begin_step(now=2.5)
+    answer(core, step, only={"m1", "m3"})
+    assert core.check_suspects(now=2.59) == []
+    (rec,) = core.check_suspects(now=2.6)
+    assert (rec.module, rec.kind, rec.wall, rec.wall_time) == ("m2", "lost", 2.2, 60.0)
+    assert core.complete and "m2" not in core.live
+    core.finish_step()
+    assert core.locked["m2"] is True
+    # noticed live again before the grace ended: never lost
+    step = core.begin_step(now=3.0)
+    answer(core, step, only={"m1"})
+    core.set_live("m1", False, now=3.1)
+    assert core.set_live("m1", True, now=3.15) is None and not core.suspects
+
+
+# ---------------------------------------------------------------------------- run-time
+def test_runtime_fault_and_payload_apply_at_the_next_step():
+    core = make_core()
+    answer(core, core.begin_step(now=0.0))
+    core.request_fault("m2", 0.25)
+    core.request_payload(3.0)
+    assert core.plant.actuator_effectiveness == [1.0, 1.0, 1.0]
+    core.finish_step()
+    core.begin_step(now=0.0)
+    assert core.plant.actuator_effectiveness == [1.0, 0.25, 1.0]
+    assert core.plant.payload_mass == 3.0 and core.k_true["m2"] == 0.25
+    for bad in (("m9", 0.5), ("m1", 1.5), ("m1", -0.1), ("m1", True)):
+        with pytest.raises(ValueError, match="fault"):
+            core.request_fault(*bad)
+    with pytest.raises(ValueError, match="payload_mass"):
+        core.request_payload(-1.0)
+
+
+def test_constructor_validates_its_settings():
+    s = scen()
+    for kwargs, match in (({"mode": "fast"}, "mode"), ({"policy": "drop"}, "detach_policy"),
+                          ({"step_timeout": 0.0}, "step_timeout"),
+                          ({"duration": -1.0}, "duration")):
+        with pytest.raises(ValueError, match=match):
+            BridgeCore(s, **kwargs)
+    core = BridgeCore(s)
+    with pytest.raises(RuntimeError):
+        core.begin_step()
+    with pytest.raises(ValueError, match="module"):
+        core.set_live("m7", True)
+
+
+# ---------------------------------------------------------------------------- live set
+def counts(ls, writers, readers, now, local=0):
+    ls.on_counts("m1", writers, local, {"encoder": readers, "torque": readers}, now=now)
+
+
+def test_live_set_reports_a_remote_module_once_reachable_and_loses_it_at_once():
+    ls = LiveSet(["m1"], settle_s=0.1)
+    counts(ls, 1, 0, now=0.0)
+    assert ls.alive["m1"] and ls.poll(0.1) == []           # streams not matched yet
+    counts(ls, 1, 1, now=0.2)
+    assert ls.poll(0.2) == [] and ls.poll(0.29) == []      # settling
+    assert ls.poll(0.31) == [("m1", True)]
+    ls.on_liveliness("m1", 1, 0, now=0.3)
+    ls.on_liveliness("m1", 0, 1, now=5.0)                  # SIGKILL: lease expired
+    assert ls.poll(5.0) == [("m1", False)]
+    # restarted: a new writer; the dead reader is still matched, so wait for a second one
+    counts(ls, 2, 1, now=6.0)
+    ls.on_liveliness("m1", 1, 1, now=6.0)
+    assert ls.poll(6.5) == []
+    counts(ls, 2, 2, now=6.6)
+    assert ls.poll(6.6) == [] and ls.poll(6.71) == [("m1", True)]
+
+
+def test_live_set_stale_endpoints_leaving_lower_the_baseline():
+    ls = LiveSet(["m1"], settle_s=0.0)
+    counts(ls, 1, 1, now=0.0)
+    assert ls.poll(0.0) == [("m1", True)]
+    ls.on_liveliness("m1", 0, 1, now=1.0)
+    assert ls.poll(1.0) == [("m1", False)]
+    counts(ls, 0, 0, now=21.0)                             # participant lease: all gone
+    counts(ls, 1, 0, now=30.0)                             # restarted, readers not yet
+    ls.on_liveliness("m1", 1, 1, now=30.0)
+    assert ls.poll(30.0) == []
+    counts(ls, 1, 1, now=30.1)
+    assert ls.poll(30.1) == [("m1", True)]
+
+
+def test_live_set_a_writer_back_without_a_new_one_is_the_same_node_at_once():
+    ls = LiveSet(["m1"], settle_s=0.1)
+    counts(ls, 1, 1, now=0.0)
+    assert ls.poll(0.2) == [("m1", True)]
+    ls.on_liveliness("m1", 1, 0, now=0.2)
+    ls.on_liveliness("m1", 0, 1, now=3.0)       # silent while the lockstep stalled
+    assert ls.poll(3.0) == [("m1", False)]
+    ls.on_liveliness("m1", 1, 0, now=3.1)       # its next liveliness announcement
+    assert ls.poll(3.1) == [("m1", True)]
+
+
+def test_live_set_ignores_liveliness_of_writers_in_the_own_participant():
+    ls = LiveSet(["m1"], settle_s=0.0)
+    counts(ls, 1, 1, now=0.0, local=1)
+    assert ls.poll(0.0) == [("m1", True)]
+    ls.on_liveliness("m1", 0, 1, now=1.0)          # FastDDS: 200 ms without a sample
+    assert ls.poll(1.0) == []
+    counts(ls, 0, 0, now=2.0)                      # node destroyed
+    assert ls.poll(2.0) == [("m1", False)]
+
+
+def test_live_set_falls_back_to_live_after_a_while():
+    ls = LiveSet(["m1"], ready_fallback_s=1.0)
+    counts(ls, 1, 0, now=0.0)
+    assert ls.poll(0.9) == [] and ls.poll(1.0) == [("m1", True)]
+
+
+# ---------------------------------------------------------------------------- schema
+def test_parameter_schema():
+    names = [p.name for p in PARAMETERS]
+    assert len(names) == len(set(names))
+    assert {"scenario", "mode", "detach_policy", "wait_for_modules", "start_timeout",
+            "step_timeout", "duration", "realtime_factor"} <= set(names)
+    for p in PARAMETERS:
+        assert p.description.rstrip().endswith("]"), p.name     # unit in brackets
+        if p.choices:
+            assert check_choice(p, p.default) == ""
+            assert "must be one of" in check_choice(p, "nonsense")
+        if p.low is not None:
+            assert isinstance(p.default, float) and p.low <= p.default <= p.high
+    s = scen()
+    runtime = {p.name: p for p in runtime_parameters(s)}
+    assert set(runtime) == {"payload_mass", "fault.m1", "fault.m2", "fault.m3"}
+    assert all(not p.read_only for p in runtime.values())
+    assert (runtime["fault.m1"].low, runtime["fault.m1"].high) == (0.0, 1.0)
+
+
+def test_bridge_core_imports_no_ros_package():
+    code = ("import sys, mrr_sim_bridge.bridge_core; "
+            f"print(sorted(m for m in sys.modules if m.split('.')[0] in {ROS_PACKAGES!r}))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
