@@ -6,6 +6,7 @@ a deadline passes, and says which.
 from __future__ import annotations
 
 import contextlib
+import os
 import time
 
 import rclpy
@@ -35,3 +36,14 @@ def spin_until(executor, predicate, timeout: float = 10.0, step: float = 0.01) -
             return True
         executor.spin_once(timeout_sec=step)
     return predicate()
+
+
+_RUN_DOMAIN = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+
+
+def domain_for(offset: int) -> int:
+    """A ROS domain for one test, derived from this run's ROS_DOMAIN_ID (set per run by the
+    Makefile and conftest): tests of one run differ by their offset, and runs started with
+    different domains get shifted sets. Kept in 1..101: higher domains put DDS ports into
+    Linux's ephemeral port range (ROS 2 documentation), where they can collide."""
+    return 1 + (_RUN_DOMAIN * 7 + offset) % 101

@@ -18,7 +18,7 @@ from mrr_sim_bridge import report, runner, scenario
 from mrr_sim_bridge.bridge_core import PARAMETERS, Phase, runtime_parameters
 from mrr_sim_bridge.bridge_node import BridgeNode
 from test.integration.bridge_responder import Responder
-from test.rosutil import ros_context, spin_until
+from test.rosutil import domain_for, ros_context, spin_until
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "config/scenarios/paper_sec5.yaml"
@@ -70,7 +70,7 @@ def add_bridge_and_responders(ros, scen, *, record=True, **params):
 
 
 def test_lockstep_reproduces_runner_step_for_step(monkeypatch):
-    with running(monkeypatch, 61) as ros:
+    with running(monkeypatch, domain_for(1)) as ros:
         lockstep_reproduces_runner(ros)
 
 
@@ -107,7 +107,7 @@ def lockstep_reproduces_runner(ros):
 
 
 def test_declared_parameters_follow_the_schema_and_faults_apply_at_the_next_step(monkeypatch):
-    with running(monkeypatch, 64) as ros:
+    with running(monkeypatch, domain_for(4)) as ros:
         parameters_and_faults(ros)
 
 
@@ -159,7 +159,7 @@ def parameters_and_faults(ros):
 
 
 def test_realtime_holds_the_wall_clock_rate(monkeypatch):
-    with running(monkeypatch, 65) as ros:
+    with running(monkeypatch, domain_for(5)) as ros:
         realtime_rate(ros)
 
 

@@ -16,6 +16,7 @@ from rclpy.parameter import Parameter
 
 from mrr_sim_bridge.bridge_node import BridgeNode
 from test.integration.test_bridge_lockstep import ROOT, running, short_scenario
+from test.rosutil import domain_for
 
 NOTICE_LIMIT_S = 0.25
 
@@ -115,7 +116,8 @@ def run_until_steady(ros, bridge, steps=300):
 
 def test_sigkill_is_noticed_braked_and_the_restarted_module_reattached(monkeypatch, tmp_path):
     scen = short_scenario(60.0)
-    with running(monkeypatch, 62) as ros, responders(scen, tmp_path, 62) as procs:
+    domain = domain_for(2)
+    with running(monkeypatch, domain) as ros, responders(scen, tmp_path, domain) as procs:
         for m in scen.names:
             procs.start(m)
         bridge = start_bridge(ros, scen, "brake")
@@ -150,7 +152,8 @@ def test_sigkill_is_noticed_braked_and_the_restarted_module_reattached(monkeypat
 
 def test_sigkill_with_detach_removes_the_module_and_the_links_above(monkeypatch, tmp_path):
     scen = short_scenario(60.0)
-    with running(monkeypatch, 63) as ros, responders(scen, tmp_path, 63) as procs:
+    domain = domain_for(3)
+    with running(monkeypatch, domain) as ros, responders(scen, tmp_path, domain) as procs:
         for m in scen.names:
             procs.start(m)
         bridge = start_bridge(ros, scen, "detach")

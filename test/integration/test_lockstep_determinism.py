@@ -15,7 +15,7 @@ from mrr_ftc_nodes.joint_module_node import JointModuleNode
 from mrr_ftc_nodes.recorder import StepRecorder
 from mrr_sim_bridge import runner, scenario
 from mrr_sim_bridge.bridge_node import BridgeNode
-from test.rosutil import ros_context, spin_until
+from test.rosutil import domain_for, ros_context, spin_until
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -32,7 +32,7 @@ def flat_parameters(nested: dict, prefix: str = "") -> list[Parameter]:
 
 
 def test_lockstep_ros_run_equals_the_offline_run(monkeypatch):
-    monkeypatch.setenv("ROS_DOMAIN_ID", "83")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(8)))
     raw = scenario.load_raw(ROOT / "config/scenarios/paper_sec5.yaml")
     raw["duration"] = 8.0
     raw["events"] = [{"t": 7.0, "module": "m1", "actuator_effectiveness": 0.5}]

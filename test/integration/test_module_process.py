@@ -12,7 +12,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
 from mrr_ftc_nodes import protocol
-from test.rosutil import ros_context, spin_until
+from test.rosutil import domain_for, ros_context, spin_until
 
 
 def start_module(tmp_path):
@@ -26,7 +26,7 @@ def start_module(tmp_path):
 
 
 def test_sigkill_after_detection_keeps_the_event_and_the_latched_flag(tmp_path, monkeypatch):
-    monkeypatch.setenv("ROS_DOMAIN_ID", "84")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(9)))
     procs = [start_module(tmp_path)]
     try:
         with ros_context() as (ctx, ex):
