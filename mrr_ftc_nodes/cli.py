@@ -262,13 +262,16 @@ def cmd_demo(args) -> int:
         return cmd_scenario(ns)
     from mrr_ftc_nodes import demo
 
+    thresholds = {1000.0: "paper_sec5.thresholds.yaml", 500.0: "paper_sec5_500hz.thresholds.yaml"}
     plan = demo.DemoPlan(scenario=resolve_config("paper_sec5").resolve(),
-                         params_file=resolve_config("params/paper_sec5.yaml").resolve(),
-                         kill_at=args.kill_at, restart_at=args.restart_at, policy=args.policy)
+                         thresholds_file=resolve_config(thresholds[args.rate]).resolve(),
+                         control_rate=args.rate, kill_at=args.kill_at,
+                         restart_at=args.restart_at, policy=args.policy)
     result = demo.run_demo(plan, Path(args.out))
     m = result.metrics
-    print(f"\n{m['scenario']}: {m['duration_s']:g} s simulated in lockstep with one process "
-          f"per module in {m['wall_time_s']:.0f} s; {plan.kill_module} killed at "
+    print(f"\n{m['scenario']}: {m['duration_s']:g} s at {m['control_rate_hz']:g} Hz simulated in "
+          f"lockstep with one process per module in {m['wall_time_s']:.0f} s; "
+          f"{plan.kill_module} killed at "
           f"{plan.kill_at:g} s, restarted at {plan.restart_at:g} s")
     print_summary(m, [n for n in m if isinstance(m[n], dict) and "false_alarms" in m[n]])
     for p in result.paths:
@@ -363,6 +366,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kill-at", type=float, default=25.0, help="SIGKILL m3 at (sim s)")
     p.add_argument("--restart-at", type=float, default=30.0, help="restart m3 at (sim s)")
     p.add_argument("--policy", choices=("brake", "limp", "detach"), default="brake")
+    p.add_argument("--rate", type=float, choices=(500.0, 1000.0), default=500.0,
+                   help="control rate in Hz (default 500; 1000 takes 3-4.5 min here)")
     p.add_argument("--offline", action="store_true", help="the same scenario without ROS")
     p.set_defaults(func=cmd_demo)
 

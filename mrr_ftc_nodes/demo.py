@@ -1,5 +1,10 @@
 """The demo (``mrr demo``, ``make demo``): the Section V set-up as separate ROS processes.
 
+It runs at 500 Hz control (the Section V targets are stated for 1 kHz and 500 Hz, with
+thresholds calibrated for each): lockstep with four Python processes on this 2-core machine
+reaches about 230-400 steps/s, so the 60 s run takes about 2 min at 500 Hz and 3-4.5 min at
+1 kHz (``--rate 1000``).
+
 One sim_bridge process (lockstep) and one joint_module process per module. Faults at 7 s and
 15 s come from the scenario's events. At 25 s of simulated time the ``m3`` process is killed
 with SIGKILL (the bridge notices through the liveliness lease and brakes the joint); at 30 s
@@ -24,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import rclpy
+import yaml
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -40,8 +46,9 @@ from mrr_sim_bridge import scenario as scenario_mod
 class DemoPlan:
     """What the demo does and when (simulated seconds)."""
 
-    scenario: Path
-    params_file: Path
+    scenario: Path                    # the Section V scenario file
+    thresholds_file: Path             # calibrated for control_rate
+    control_rate: float = 500.0
     kill_module: str = "m3"
     kill_at: float = 25.0
     restart_at: float = 30.0
@@ -61,6 +68,7 @@ class DemoResult:
 def ros_env() -> dict:
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")   # see the Makefile
     env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 90))
     env["PYTHONUNBUFFERED"] = "1"
     return env
@@ -122,8 +130,23 @@ def _stop(proc: subprocess.Popen) -> None:
             proc.wait()
 
 
+def prepare_inputs(plan: DemoPlan, out_dir: Path) -> tuple[Path, Path]:
+    """The scenario at the demo's control rate and its params file, written next to the
+    results so the run can be repeated from them."""
+    raw = scenario_mod.load_raw(plan.scenario)
+    raw["control_rate"] = plan.control_rate
+    raw["thresholds_file"] = str(plan.thresholds_file)
+    scen = scenario_mod.from_dict(raw)
+    scen_file, params_file = out_dir / "scenario.yaml", out_dir / "params.yaml"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scen_file.write_text(yaml.safe_dump(raw, sort_keys=False))
+    params_file.write_text(scenario_mod.params_file_text(scen, str(scen_file)))
+    return scen_file, params_file
+
+
 def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
-    scen = scenario_mod.load(plan.scenario)
+    scen_file, params_file = prepare_inputs(plan, out_dir)
+    scen = scenario_mod.load(scen_file)
     env = ros_env()
     logs, state_dir = out_dir / "logs", out_dir / "state"
     logs.mkdir(parents=True, exist_ok=True)
@@ -150,8 +173,8 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
         monitor.say(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}: starting sim_bridge and modules "
                     f"{', '.join(scen.names)} (logs in {logs})")
         for name in scen.names:
-            start(name, module_command(name, plan.params_file, state_dir))
-        start("sim_bridge", bridge_command(plan.scenario, plan.policy))
+            start(name, module_command(name, params_file, state_dir))
+        start("sim_bridge", bridge_command(scen_file, plan.policy))
         end = scen.duration - scen.control_period
         while monitor.recorder.last_time() < end - 1e-9:
             executor.spin_once(timeout_sec=0.05)
@@ -164,7 +187,7 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
                             f"{procs[plan.kill_module].pid})")
             if result.restart_wall is None and result.kill_wall and t >= plan.restart_at:
                 start(plan.kill_module,
-                      module_command(plan.kill_module, plan.params_file, state_dir))
+                      module_command(plan.kill_module, params_file, state_dir))
                 result.restart_wall = time.monotonic()
                 monitor.say(f"{plan.kill_module} started again (pid "
                             f"{procs[plan.kill_module].pid})")

@@ -1,9 +1,11 @@
 """Test-wide settings: DDS stays on loopback, and each test run gets its own ROS domain.
 
-The Makefile exports both already; this keeps a bare `pytest` run just as safe.
+The Makefile exports these already; this keeps a bare `pytest` run just as safe.
 """
 import os
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+# see the Makefile: no shared-memory transport, a SIGKILLed peer must not stall the others
+os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")

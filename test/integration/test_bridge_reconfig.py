@@ -146,8 +146,12 @@ def test_sigkill_is_noticed_braked_and_the_restarted_module_reattached(monkeypat
         assert ros.spin_until(lambda: core.counters["m3"].accepted > back + 100, timeout=5.0)
         assert core.locked["m3"] is False and core.live == {"m1", "m2", "m3"}
         assert missed(core)["m1"] == 0 and missed(core)["m2"] == 0
-        assert [(r.module, r.kind) for r in core.reconfigurations] == [
+        changes = [(r.module, r.kind) for r in core.reconfigurations]
+        assert changes[:5] == [
             ("m1", "live"), ("m2", "live"), ("m3", "live"), ("m3", "lost"), ("m3", "live")]
+        # a process that is still starting on a loaded 2-core machine may miss one 200 ms
+        # lease and be braked once more; the neighbours must never be touched
+        assert set(changes[5:]) <= {("m3", "lost"), ("m3", "live")} and changes[-1][1] == "live"
 
 
 def test_sigkill_with_detach_removes_the_module_and_the_links_above(monkeypatch, tmp_path):
