@@ -9,10 +9,6 @@ SOURCES     := setup.py setup.cfg package.xml requirements.txt resource/mrr_ftc 
                $(shell find mrr_ftc_nodes mrr_sim_bridge config -type f -not -name '*.pyc' 2>/dev/null)
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
-# UDP on loopback only: with FastDDS's shared-memory transport a SIGKILLed module process
-# could stall the other participants for seconds (seen here: the bridge noticed the kill
-# after 2 s instead of 0.2 s and the neighbours went stale); UDPv4 was no slower here.
-export FASTDDS_BUILTIN_TRANSPORTS := UDPv4
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 90 + 1 )))
 export ROS_DOMAIN_ID

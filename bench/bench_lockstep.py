@@ -104,7 +104,6 @@ def main():
     parser.add_argument("--sizes", type=int, nargs="*", default=[3, 6, 12])
     args = parser.parse_args()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")   # see the Makefile
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 90))
     print(f"lockstep, 1 kHz control, {args.seconds:g} s simulated, one process per module:")
     print(f"  {'modules':>7} {'steps/s':>8} {'missed':>7}")

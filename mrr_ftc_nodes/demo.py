@@ -68,7 +68,6 @@ class DemoResult:
 def ros_env() -> dict:
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")   # see the Makefile
     env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 90))
     env["PYTHONUNBUFFERED"] = "1"
     return env

@@ -143,6 +143,8 @@ class JointModuleNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
         self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat, clock=steady)
+        self.create_timer(protocol.LIVELINESS_ASSERT_S, self._cmd_pub.assert_liveliness,
+                          clock=steady)
         self.create_timer(self.core.control_period, self._check_stale, clock=steady)
         if self._state_file:
             self.create_timer(self.get_parameter("state_period").value, self._save_state,

@@ -75,10 +75,15 @@ RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                         durability=DurabilityPolicy.VOLATILE)
 
 # The command stream also proves the module is alive (liveliness lease, see module docstring).
+# MANUAL_BY_TOPIC, asserted by the module every LIVELINESS_ASSERT_S: with AUTOMATIC the
+# assertion goes through the participant's shared liveliness writer, which a SIGKILLed peer
+# (a reader that never acknowledges) could hold up past the lease, so healthy modules were
+# reported lost together with the killed one. The command writer's only reader is the bridge.
+LIVELINESS_ASSERT_S = 0.05
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=MAX_MODULES,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE,
-                         liveliness=LivelinessPolicy.AUTOMATIC,
+                         liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
                          liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE_S))
 
 # Latched state: a late `topic echo` still sees the current flag.

@@ -7,5 +7,3 @@ import os
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
-# see the Makefile: no shared-memory transport, a SIGKILLed peer must not stall the others
-os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")

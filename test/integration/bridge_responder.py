@@ -13,6 +13,7 @@ import time
 
 import rclpy
 from geometry_msgs.msg import WrenchStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -33,6 +34,8 @@ class Responder(Node):
         self._last_rx: float | None = None
         self._pending: dict[int, list] = {}
         self._pub = self.create_publisher(JointState, protocol.COMMAND, protocol.COMMAND_QOS)
+        self.create_timer(protocol.LIVELINESS_ASSERT_S, self._pub.assert_liveliness,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_subscription(JointState, protocol.ENCODER, self._on_encoder,
                                  protocol.STREAM_QOS)
         self.create_subscription(WrenchStamped, protocol.TORQUE, self._on_torque,
