@@ -249,7 +249,14 @@ class JointModuleNode(Node):
         self._last_sample_wall = time.monotonic()
         if self.stale:
             self.stale = False
-            self.get_logger().info("measurements are back: leaving the stale state")
+            t_new = protocol.from_stamp(stamp)
+            if self.core.last_time is not None and t_new <= self.core.last_time:
+                # the simulation (or the drive) restarted its clock while we were stale
+                self.core.resync()
+                self.get_logger().warn(f"measurements are back with time {t_new:.3f} s "
+                                       "before the last one: new time base, estimates kept")
+            else:
+                self.get_logger().info("measurements are back: leaving the stale state")
         reason = ""
         if list(enc.name) != [self.module] or len(enc.position) != 1 or len(enc.velocity) != 1:
             reason = (f"encoder: expected name [{self.module}] with one position and one "

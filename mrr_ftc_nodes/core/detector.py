@@ -44,6 +44,11 @@ class FaultDetector:
         self._above = 0
         self._below_since = None
 
+    def rearm(self) -> None:
+        """Wait ``arm_delay`` again from the next sample (after a restart of the time base)."""
+        self._armed_at = None
+        self._above = 0
+
     def state(self) -> dict:
         return {"fault": self.fault, "detections": list(self.detections)}
 

@@ -79,6 +79,11 @@ class EffectivenessEstimator:
         self._vec = self._prior @ self._p0
         self._holdoff = self._holdoff_samples
 
+    def restart_filters(self) -> None:
+        """Keep the fit, restart the signal filters from the next sample (with hold-off)."""
+        self._filt = None
+        self._holdoff = self._holdoff_samples
+
     def state(self) -> dict:
         """What a restarted module needs to resume: the fit (not the filter memory)."""
         return {"p": self.p.tolist(), "info": self._info.tolist(), "vec": self._vec.tolist()}

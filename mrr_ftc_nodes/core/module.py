@@ -91,6 +91,21 @@ class JointModuleCore:
         return ModuleOutput(out.tau_c, residual, self.detector.fault, rising, k_hat, q_d,
                             out.q_e, OK)
 
+    @property
+    def last_time(self) -> float | None:
+        """Time of the last accepted sample (None before the first)."""
+        return self._t_prev
+
+    def resync(self) -> None:
+        """Start a new time base (e.g. the simulation restarted at t = 0 after a pause): keep
+        the learned estimates and the latched flag, restart the observer, the estimator's
+        filters, the detector's arming and the start blend from the next sample."""
+        self._t_prev = None
+        self._tau_applied = 0.0
+        self.observer.v = None
+        self.detector.rearm()
+        self.health.restart_filters()
+
     def _start_blend(self, t0: float, err: float, err_rate: float) -> None:
         tau = self.config.controller.start_blend_time
         self._blend = (t0, err, err_rate) if tau > 0.0 and (err or err_rate) else None

@@ -68,3 +68,5 @@ def test_lockstep_ros_run_equals_the_offline_run(monkeypatch):
     assert offline.metrics["m1"]["detections_s"], "the offline run must detect the fault"
     assert len(det_ros) == 1
     assert abs(det_ros[0] - offline.metrics["m1"]["detections_s"][0]) <= scen.control_period
+    for healthy in ("m2", "m3"):                     # flagged on the faulted module only
+        assert not (ros.series(healthy, "fault") > 0.5).any()
