@@ -99,6 +99,7 @@ from mrr_ftc_nodes.core.params import ConfigError, ModuleConfig, NominalModel
 from mrr_ftc_nodes.core.timebase import stamp_time
 from mrr_sim_bridge.physics.chain import GRAVITY, _quiet_client, build_urdf
 from mrr_sim_bridge.physics.hardware import ModuleHardware
+from mrr_sim_bridge.runner import apply_event
 from mrr_sim_bridge.scenario import (
     EVALUATION_CONTROLLERS,
     EVALUATION_DETECTORS,
@@ -432,18 +433,6 @@ def build_cores(scenario: Scenario, controller: str,
             core.controller = HeldCommand(m.config)
         cores.append(core)
     return cores
-
-
-def apply_event(plant, ev, index: dict[str, int], k_true: list[float]) -> None:
-    """One scenario event on the plant (as runner.run does)."""
-    if ev.payload_mass is not None:
-        plant.set_payload_mass(ev.payload_mass)
-    elif ev.torque_sensor_offset is not None:
-        plant.set_torque_sensor_offset(index[ev.module], ev.torque_sensor_offset)
-    else:
-        i = index[ev.module]
-        plant.set_actuator_effectiveness(i, ev.actuator_effectiveness)
-        k_true[i] = ev.actuator_effectiveness
 
 
 def simulate(scenario: Scenario, controller: str = "ours", *,

@@ -42,6 +42,18 @@ def build_plant(scenario: Scenario) -> ChainPlant:
     return plant
 
 
+def apply_event(plant, ev, index: dict[str, int], k_true: list[float]) -> None:
+    """One scenario event on the plant; ``k_true`` follows the actuator effectiveness."""
+    if ev.payload_mass is not None:
+        plant.set_payload_mass(ev.payload_mass)
+    elif ev.torque_sensor_offset is not None:
+        plant.set_torque_sensor_offset(index[ev.module], ev.torque_sensor_offset)
+    else:
+        i = index[ev.module]
+        plant.set_actuator_effectiveness(i, ev.actuator_effectiveness)
+        k_true[i] = ev.actuator_effectiveness
+
+
 def build_cores(scenario: Scenario) -> list[JointModuleCore]:
     return [JointModuleCore(m.config, m.trajectory, scenario.control_period)
             for m in scenario.modules]
@@ -92,15 +104,7 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
         for k in range(n_steps):
             t = stamp_time(k * dt)     # bit-identical to what a module reads from a stamp
             while pending and pending[0].t <= t + 1e-9:
-                ev = pending.pop(0)
-                if ev.payload_mass is not None:
-                    plant.set_payload_mass(ev.payload_mass)
-                elif ev.torque_sensor_offset is not None:
-                    plant.set_torque_sensor_offset(index[ev.module], ev.torque_sensor_offset)
-                else:
-                    i = index[ev.module]
-                    plant.set_actuator_effectiveness(i, ev.actuator_effectiveness)
-                    k_true[i] = ev.actuator_effectiveness
+                apply_event(plant, pending.pop(0), index, k_true)
             samples = plant.read_sensors()
             commands = []
             row = {}
