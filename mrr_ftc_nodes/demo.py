@@ -173,6 +173,11 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
                     f"{', '.join(scen.names)} (logs in {logs})")
         for name in scen.names:
             start(name, module_command(name, params_file, state_dir))
+        while not monitor.recorder.matched():       # record from the first step on
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() - wall0 > 60.0:
+                raise TimeoutError("the module processes did not come up within 60 s; see "
+                                   f"{logs}")
         start("sim_bridge", bridge_command(scen_file, plan.policy))
         end = scen.duration - scen.control_period
         while monitor.recorder.last_time() < end - 1e-9:

@@ -27,10 +27,14 @@ class StepRecorder:
         self.modules = tuple(modules)
         self.rows: dict[int, dict[str, tuple]] = {}
         self.counts = dict.fromkeys(self.modules, 0)
-        for name in self.modules:
-            node.create_subscription(JointState, protocol.topic(name, protocol.RESIDUAL),
-                                     lambda msg, n=name: self._on_residual(n, msg),
-                                     protocol.RECORD_QOS)
+        self._subs = [node.create_subscription(
+            JointState, protocol.topic(name, protocol.RESIDUAL),
+            lambda msg, n=name: self._on_residual(n, msg), protocol.RECORD_QOS)
+            for name in self.modules]
+
+    def matched(self) -> bool:
+        """Every module's residual stream has a matched publisher (start stepping after)."""
+        return all(sub.get_publisher_count() > 0 for sub in self._subs)
 
     def _on_residual(self, module: str, msg: JointState) -> None:
         v = protocol.residual_values(msg)
