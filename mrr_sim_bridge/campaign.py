@@ -53,6 +53,7 @@ import numpy as np
 
 from mrr_sim_bridge import baselines, calibration
 from mrr_sim_bridge import scenario as scenario_mod
+from mrr_sim_bridge.report import save_figure
 
 DETECTORS = baselines.DETECTORS
 CONTROLLERS = baselines.CONTROLLERS
@@ -682,10 +683,7 @@ def write_plots(runs: list[dict], summary: list[dict], matrix: Matrix, out: Path
         ax.set(title=f"{s} @ {rate:g} Hz", ylabel="detection latency [ms]")
         ax.grid(alpha=0.3, which="both")
     fig.suptitle("Detection latency per detector (our controller; detected/faults)")
-    fig.tight_layout()
-    paths.append(out / "latency.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "latency.png"))
 
     fig, axes = plt.subplots(1, ncol, figsize=(4.6 * ncol, 4.6), squeeze=False)
     kinds = ("fault", *matrix.fault_free)
@@ -707,10 +705,7 @@ def write_plots(runs: list[dict], summary: list[dict], matrix: Matrix, out: Path
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3, axis="y")
     fig.suptitle("False alarms per detector / controller")
-    fig.tight_layout()
-    paths.append(out / "false_alarms.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "false_alarms.png"))
 
     fig, axes = plt.subplots(1, ncol, figsize=(4.2 * ncol, 4.0), squeeze=False)
     for ax, (s, rate) in zip(axes[0], cells, strict=True):
@@ -733,10 +728,7 @@ def write_plots(runs: list[dict], summary: list[dict], matrix: Matrix, out: Path
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3, which="both")
     fig.suptitle("Tracking RMS per controller")
-    fig.tight_layout()
-    paths.append(out / "tracking_rms.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "tracking_rms.png"))
     return paths
 
 

@@ -147,6 +147,16 @@ def write_timeseries(rec: Recorder, path: Path, every: int = 1) -> None:
         writer.writerows([f"{v:.9g}" for v in row] for row in table)
 
 
+def save_figure(fig, path: Path) -> Path:
+    """Lay out, write as PNG and close a matplotlib figure; return its path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_plots(rec: Recorder, out: Path, thresholds: dict[str, float],
                 onsets: dict[str, list[float]], title: str) -> list[Path]:
     """Analogues of the paper's figures: tracking error, residual vs threshold, K_tau."""
@@ -164,10 +174,7 @@ def write_plots(rec: Recorder, out: Path, thresholds: dict[str, float],
            title=f"{title}: tracking errors (cf. Figs. 2, 6)")
     ax.grid(alpha=0.3)
     ax.legend()
-    paths.append(out / "tracking_error.png")
-    fig.tight_layout()
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "tracking_error.png"))
 
     n = len(rec.names)
     fig, axes = plt.subplots(n, 1, figsize=(8, 2.4 * n + 0.6), sharex=True, squeeze=False)
@@ -186,10 +193,7 @@ def write_plots(rec: Recorder, out: Path, thresholds: dict[str, float],
         ax.legend(loc="upper left", fontsize=7)
     axes[0, 0].set_title(f"{title}: velocity-observer residuals (cf. Figs. 3, 4, 7)")
     axes[-1, 0].set_xlabel("time [s]")
-    paths.append(out / "residuals.png")
-    fig.tight_layout()
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "residuals.png"))
 
     fig, ax = plt.subplots(figsize=(8, 3.5))
     for name in rec.names:
@@ -200,10 +204,7 @@ def write_plots(rec: Recorder, out: Path, thresholds: dict[str, float],
            title=f"{title}: actuator effectiveness (health)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
-    paths.append(out / "health.png")
-    fig.tight_layout()
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "health.png"))
     return paths
 
 
