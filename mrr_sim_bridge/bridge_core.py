@@ -43,6 +43,12 @@ Policies for a module whose node is not live (``detach_policy``):
   filters restart from the true velocity, the sensor-noise generator restarts from the
   scenario seed). Removed hardware is gone for the rest of the run: a node that comes back
   is logged, not attached.
+
+Injected message loss (the scenario's ``message_loss``, :mod:`mrr_sim_bridge.loss`): the
+draws of step k are made in begin_step, for every scenario module, exactly as the offline
+runner makes them. A lost encoder or torque sample is not published (:class:`Sample` says
+which are) and the module is not awaited; a lost command is counted ``dropped`` and its
+predecessor held. Counter ``measurements_dropped`` counts the steps a module got no pair.
 """
 from __future__ import annotations
 
@@ -53,6 +59,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
 
 from mrr_ftc_nodes.core import timebase
+from mrr_sim_bridge.loss import LossChannel
 from mrr_sim_bridge.physics.chain import ChainPlant
 from mrr_sim_bridge.scenario import Scenario
 
@@ -60,7 +67,7 @@ MODES = ("lockstep", "realtime")
 POLICIES = ("brake", "limp", "detach")
 STREAMS = ("encoder", "torque")
 COUNTER_FIELDS = ("accepted", "late", "wrong_stamp", "invalid", "missed", "duplicate",
-                  "unexpected")
+                  "unexpected", "dropped", "measurements_dropped")
 EVENT_TOL_S = 1e-9  # an event at t is due at the first control instant t_k >= t - EVENT_TOL_S
 SUSPECT_GRACE_S = 0.1  # a suspect (see BridgeCore.set_live) must answer within this [s]
 
@@ -137,11 +144,13 @@ class Verdict(enum.Enum):
     INVALID = "invalid"          # wrong name/length, non-finite effort
     DUPLICATE = "duplicate"      # a second command for the current step
     UNEXPECTED = "unexpected"    # module not attached (not live, detached) or not stepping
+    DROPPED = "dropped"          # well-formed, for this step, lost by the injected loss
 
 
 @dataclass
 class ModuleCounters:
-    """Per-module command counters (``missed``: a step it did not answer in time)."""
+    """Per-module command counters (``missed``: a step it did not answer in time;
+    ``dropped``/``measurements_dropped``: commands/steps lost by the injected loss)."""
 
     accepted: int = 0
     late: int = 0
@@ -150,6 +159,8 @@ class ModuleCounters:
     missed: int = 0
     duplicate: int = 0
     unexpected: int = 0
+    dropped: int = 0
+    measurements_dropped: int = 0
 
     def add(self, verdict: Verdict) -> None:
         setattr(self, verdict.value, getattr(self, verdict.value) + 1)
@@ -183,12 +194,15 @@ class Reconfiguration:
 
 @dataclass(frozen=True)
 class Sample:
-    """One module's measurement of a step, published as its encoder and torque."""
+    """One module's measurement of a step, published as its encoder and torque (each only
+    if not lost by the injected loss)."""
 
     name: str
     q: float
     qdot: float
     tau_s: float
+    encoder: bool = True
+    torque: bool = True
 
 
 @dataclass(frozen=True)
@@ -389,6 +403,8 @@ class BridgeCore:
         self._suspects: dict[str, list] = {}            # name -> [notice, wall_time, since]
         self._seen: dict[str, tuple[float, float]] = {}  # live before start: noticed when
         self._samples: tuple[Sample, ...] = ()
+        self._loss = LossChannel(scenario.message_loss, self.names)
+        self._command_lost: set[str] = set()
 
     # ------------------------------------------------------------------ live set
     def set_live(self, name: str, live: bool, now: float | None = None,
@@ -537,15 +553,21 @@ class BridgeCore:
             else:
                 self._set_fault(module, value)
         self._requests = []
+        drops = self._loss.draw()                          # every step, as runner.run
         if self.plant is not None:
             sensors = self.plant.read_sensors()
-            self._samples = tuple(Sample(n, s.q, s.qdot, s.tau_s)
-                                  for n, s in zip(self.plant_names, sensors, strict=True))
+            self._samples = tuple(
+                Sample(n, s.q, s.qdot, s.tau_s, not drops[n].encoder, not drops[n].torque)
+                for n, s in zip(self.plant_names, sensors, strict=True))
         else:
             self._samples = ()
         live = self.live
         self.attached = tuple(n for n in self.plant_names if n in live)
-        self._awaiting = set(self.attached) - self.probation
+        unpaired = {n for n in self.attached if drops[n].measurement}
+        for name in unpaired:
+            self.counters[name].measurements_dropped += 1
+        self._command_lost = {n for n in self.attached if drops[n].command}
+        self._awaiting = set(self.attached) - self.probation - unpaired
         self._answered = set()
         for entry in self._suspects.values():
             if entry[2] is None:
@@ -562,11 +584,14 @@ class BridgeCore:
         if counters is None:
             return Verdict.UNEXPECTED
         verdict = self._judge(name, key, names, effort)
+        if verdict is Verdict.ACCEPTED and name in self._command_lost:
+            verdict = Verdict.DROPPED
         counters.add(verdict)
         if verdict is not Verdict.INVALID:
             self._last_heard[name] = time.monotonic() if now is None else now
         if name in self.probation:
-            if verdict in (Verdict.ACCEPTED, Verdict.LATE, Verdict.DUPLICATE):
+            if verdict in (Verdict.ACCEPTED, Verdict.LATE, Verdict.DUPLICATE,
+                           Verdict.DROPPED):
                 self._proven.add(name)       # it gets our samples: awaited from next step
             return verdict
         if verdict is not Verdict.INVALID:
@@ -574,6 +599,7 @@ class BridgeCore:
         if verdict is Verdict.ACCEPTED:
             self._cmd[name] = float(effort[0])
             self._cmd_key[name] = key
+        if verdict in (Verdict.ACCEPTED, Verdict.DROPPED):
             self._answered.add(name)
             self._awaiting.discard(name)
         elif (verdict is Verdict.LATE and self.mode == "realtime"

@@ -354,8 +354,10 @@ class BridgeNode(Node):
         self._clock_pub.publish(ClockMsg(clock=stamp))
         t = step.t
         for s in step.samples:
-            self._enc_pub[s.name].publish(protocol.encoder_msg(s.name, t, s.q, s.qdot))
-            self._tq_pub[s.name].publish(protocol.torque_msg(s.name, t, s.tau_s))
+            if s.encoder:
+                self._enc_pub[s.name].publish(protocol.encoder_msg(s.name, t, s.q, s.qdot))
+            if s.torque:
+                self._tq_pub[s.name].publish(protocol.torque_msg(s.name, t, s.tau_s))
         return step
 
     def _advance(self, force: bool = False) -> None:

@@ -5,6 +5,10 @@ with that module's own sample -> the commands -> the plant, which holds them ove
 ``physics_rate / control_rate`` physics steps. Events (faults, payload) are applied at the
 first control instant at or after their time. The ROS lockstep mode reproduces this loop
 exactly, which is what the determinism test compares.
+
+With a scenario's ``message_loss`` (:mod:`mrr_sim_bridge.loss`), a module whose measurement
+of a step is lost does not step (its row repeats its last residual, flag and estimate) and
+its actuator holds the last command; a lost command is held over as well.
 """
 from __future__ import annotations
 
@@ -15,6 +19,7 @@ from pathlib import Path
 
 from mrr_ftc_nodes.core.module import JointModuleCore
 from mrr_ftc_nodes.core.timebase import stamp_time
+from mrr_sim_bridge.loss import LossChannel
 from mrr_sim_bridge.physics.chain import ChainPlant
 from mrr_sim_bridge.report import Recorder, compute_metrics, write_outputs
 from mrr_sim_bridge.scenario import Scenario
@@ -93,6 +98,9 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
     pending = list(scenario.events)
     dt = scenario.control_period
     substeps = scenario.substeps
+    loss = LossChannel(scenario.message_loss, names)
+    held = [0.0] * len(names)                  # command on each actuator
+    last = [(0.0, 0.0, 1.0)] * len(names)      # residual, flag, k_hat of each module's last step
     bar = None
     if progress:
         from tqdm import tqdm
@@ -106,17 +114,23 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
             while pending and pending[0].t <= t + 1e-9:
                 apply_event(plant, pending.pop(0), index, k_true)
             samples = plant.read_sensors()
-            commands = []
+            drops = loss.draw()
             row = {}
             for i, (core, s) in enumerate(zip(cores, samples, strict=True)):
-                o = core.step(t, s.q, s.qdot, s.tau_s)
-                commands.append(o.tau_c)
-                row[names[i]] = (s.q, o.q_d, o.residual, float(o.fault), o.tau_c, s.tau_s,
-                                 k_true[i], o.k_hat)
+                lost = drops[names[i]]
+                if lost.measurement:
+                    q_d = core.trajectory(t)[0]
+                else:
+                    o = core.step(t, s.q, s.qdot, s.tau_s)
+                    q_d, last[i] = o.q_d, (o.residual, float(o.fault), o.k_hat)
+                    if not lost.command:
+                        held[i] = o.tau_c
+                row[names[i]] = (s.q, q_d, last[i][0], last[i][1], held[i], s.tau_s,
+                                 k_true[i], last[i][2])
             rec.add(t, row)
             if on_step is not None:
                 on_step(k, t)
-            plant.apply_commands(commands)
+            plant.apply_commands(list(held))
             plant.advance(substeps)
             if bar is not None and k % 1000 == 0:
                 bar.update(min(1000, n_steps - bar.n))

@@ -23,6 +23,8 @@ from mrr_ftc_nodes.core import params
 from mrr_ftc_nodes.core.params import ConfigError, ModuleConfig
 from mrr_ftc_nodes.core.trajectory import SineTrajectory
 from mrr_ftc_nodes.core.trajectory import from_spec as trajectory_from_spec
+from mrr_sim_bridge.loss import KINDS as LOSS_KINDS
+from mrr_sim_bridge.loss import MessageLoss
 from mrr_sim_bridge.physics.hardware import (
     ActuatorSpec,
     EncoderSpec,
@@ -148,6 +150,18 @@ _EVALUATION = {
     },
 }
 
+_MESSAGE_LOSS = {
+    "type": "object", "additionalProperties": False,
+    "description": "injected message loss between the bridge and the modules "
+                   "(mrr_sim_bridge/loss.py), offline and in the ROS bridge",
+    "properties": {
+        **{kind: _num(f"probability that one {kind} message of a module is lost [-]",
+                      minimum=0, maximum=1) for kind in LOSS_KINDS},
+        "seed": {"type": "integer", "minimum": 0,
+                 "description": "seed of the loss draws"},
+    },
+}
+
 SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "mrr_ftc scenario",
@@ -171,6 +185,7 @@ SCHEMA: dict[str, Any] = {
         "modules": {"type": "array", "minItems": 1, "maxItems": 64, "items": _MODULE},
         "events": {"type": "array", "items": _EVENT},
         "evaluation": _EVALUATION,
+        "message_loss": _MESSAGE_LOSS,
     },
 }
 
@@ -214,6 +229,7 @@ class Scenario:
     events: tuple[Event, ...]
     raw: dict = field(compare=False, repr=False)
     evaluation: dict | None = field(default=None, compare=False)
+    message_loss: MessageLoss = MessageLoss()
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -340,12 +356,17 @@ def from_dict(raw: Mapping[str, Any]) -> Scenario:
     duration = float(raw["duration"])
     if not math.isfinite(duration):
         raise ConfigError(f"duration: must be finite, got {duration!r}")
+    loss = MessageLoss(**raw.get("message_loss", {}))
+    if loss.active and "evaluation" in raw:
+        raise ConfigError("message_loss: not supported with an evaluation block (the "
+                          "baselines run without the loss harness)")
     return Scenario(
         name=raw["name"], duration=duration, control_rate=control_rate,
         physics_rate=physics_rate, gravity=bool(raw.get("gravity", False)),
         seed=int(raw.get("seed", 0)), payload_mass=float(raw.get("payload_mass", 0.0)),
         modules=tuple(modules), events=tuple(events), raw=raw,
         evaluation=copy.deepcopy(raw["evaluation"]) if "evaluation" in raw else None,
+        message_loss=loss,
     )
 
 

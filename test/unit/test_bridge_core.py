@@ -116,10 +116,64 @@ def test_command_verdicts_and_counters():
     assert core.awaiting == {"m2", "m3"} and not core.complete
     c = core.counters["m1"].as_dict()
     assert c == {"accepted": 2, "late": 1, "wrong_stamp": 2, "invalid": 5, "missed": 0,
-                 "duplicate": 1, "unexpected": 0}
+                 "duplicate": 1, "unexpected": 0, "dropped": 0, "measurements_dropped": 0}
     answer(core, step, only={"m2", "m3"})
     core.finish_step()
     assert core.history["tau_c"][-1] == [2.5, 1.0, 1.0]     # the first accepted one applies
+
+
+def answer_unlost(core, step, cores):
+    """Each module with a complete (encoder, torque) pair steps its core and answers."""
+    verdicts = {}
+    for smp in step.samples:
+        if smp.encoder and smp.torque:
+            tau = cores[smp.name].step(step.t, smp.q, smp.qdot, smp.tau_s).tau_c
+            verdicts[smp.name] = core.offer_command(smp.name, step.key, [smp.name], [tau],
+                                                    now=0.0)
+    return verdicts
+
+
+def test_injected_loss_is_the_runners_and_is_counted():
+    loss = {"encoder": 0.1, "torque": 0.05, "command": 0.1, "seed": 3}
+    s = scen(1.0, message_loss=loss,
+             events=[{"t": 0.5, "module": "m1", "actuator_effectiveness": 0.5}])
+    reference = runner.run(s, plots=False)
+    core = make_core(s)
+    cores = dict(zip(s.names, runner.build_cores(s), strict=True))
+    unpublished = dict.fromkeys(s.names, 0)
+    dropped = dict.fromkeys(s.names, 0)
+    while (step := core.begin_step(now=0.0)) is not None:
+        for smp in step.samples:
+            unpublished[smp.name] += not (smp.encoder and smp.torque)
+        for name, verdict in answer_unlost(core, step, cores).items():
+            assert verdict in (Verdict.ACCEPTED, Verdict.DROPPED)
+            dropped[name] += verdict is Verdict.DROPPED
+        assert core.complete, "a module without a measurement must not be awaited"
+        core.finish_step()
+    for i, name in enumerate(s.names):
+        assert np.array_equal(np.asarray(core.history["q"])[:, i],
+                              reference.recorder.series(name, "q"))
+        assert np.array_equal(np.asarray(core.history["tau_c"])[:, i],
+                              reference.recorder.series(name, "tau_c"))
+        c = core.counters[name]
+        assert c.measurements_dropped == unpublished[name] and c.dropped == dropped[name]
+        assert c.missed == 0
+        steps = core.n_steps
+        # P(encoder or torque lost) = 1 - 0.9 * 0.95 = 0.145; 5 sigma around it
+        assert abs(c.measurements_dropped / steps - 0.145) < 5 * math.sqrt(0.145 * 0.855 / steps)
+        assert 0 < c.dropped < c.accepted
+
+
+def test_a_lost_command_holds_the_previous_one():
+    s = scen(0.05, message_loss={"command": 1.0})
+    core = make_core(s)
+    step = core.begin_step(now=0.0)
+    for smp in step.samples:
+        assert core.offer_command(smp.name, step.key, [smp.name], [5.0], now=0.0) \
+            is Verdict.DROPPED
+    assert core.complete
+    core.finish_step()
+    assert core.history["tau_c"][-1] == [0.0, 0.0, 0.0]
 
 
 def test_stamp_key_is_the_rounded_nanosecond():

@@ -65,11 +65,23 @@ def edit(path, value):
     (("modules", 1, "name"), "m1", "modules[1].name: module names must be unique"),
     (("modules", 0, "link", "com"), 2.0, "modules[0].link.com: must be <= link.length"),
     (("modules", 0, "trajectory"), {"type": "sines"}, "modules[0].trajectory.terms: required"),
+    (("message_loss",), {"command": 1.5},
+     "message_loss.command: 1.5 is greater than the maximum of 1"),
+    (("message_loss",), {"encoder": 0.1, "commands": 0.1},
+     "message_loss: Additional properties are not allowed ('commands' was unexpected)"),
+    (("message_loss",), {"torque": -0.1}, "message_loss.torque: -0.1 is less than the minimum"),
 ], ids=lambda v: str(v)[:30])
 def test_invalid_scenarios_name_the_field_and_rule(path, value, message):
     with pytest.raises(ConfigError) as err:
         scenario.from_dict(edit(path, value))
     assert message in str(err.value)
+
+
+def test_message_loss_is_refused_with_an_evaluation_block():
+    raw = edit(("message_loss",), {"encoder": 0.05})
+    raw["evaluation"] = {"controller": "pd"}
+    with pytest.raises(ConfigError, match="message_loss: not supported with an evaluation"):
+        scenario.from_dict(raw)
 
 
 def test_unreadable_and_non_mapping_files(tmp_path):
