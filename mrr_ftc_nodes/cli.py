@@ -139,6 +139,7 @@ def cmd_calibrate(args) -> int:
     margin = calibration.DEFAULT_MARGIN if args.margin is None else args.margin
     record = calibration.calibrate(raw, margin=margin, seeds=args.seeds,
                                    payloads=tuple(args.payload), workers=args.workers)
+    record = {"overrides": list(args.set), **record}     # what the thresholds hold for
     calibration.write(record, Path(args.out))
     for name, thr in record["thresholds"].items():
         worst = max(record["max_fault_free_residual_rad_s"][name].items(), key=lambda kv: kv[1])

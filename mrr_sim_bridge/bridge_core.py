@@ -110,6 +110,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "second [-]", low=0.01, high=100.0),
     ParamSpec("exit_on_done", False, "main() returns after the summary instead of staying up "
               "with the stepping stopped [-]"),
+    ParamSpec("clock_period", 0.0, "publish /clock at the first step at least this much "
+              "simulated time after the previous one; 0 = every step. /clock only drives "
+              "the nodes' ROS time (stamps of diagnostics), the control uses the sample "
+              "stamps, and each /clock message costs every use_sim_time node a callback [s]",
+              low=0.0, high=1.0),
+    ParamSpec("summary_file", "", "write the end-of-run summary (steps, counters, "
+              "reconfigurations) there as JSON, atomically; '' = only log it [file]"),
 )
 FAULT_PREFIX = "fault."
 PAYLOAD_RANGE = (0.0, 1000.0)
@@ -404,6 +411,8 @@ class BridgeCore:
         self._seen: dict[str, tuple[float, float]] = {}  # live before start: noticed when
         self._samples: tuple[Sample, ...] = ()
         self._loss = LossChannel(scenario.message_loss, self.names)
+        self._reference = {m.hardware.name: m.trajectory for m in scenario.modules}
+        self._tracking = {n: [0.0, 0.0, 0] for n in self.names}   # max |e|, sum e^2, count
         self._command_lost: set[str] = set()
 
     # ------------------------------------------------------------------ live set
@@ -561,6 +570,12 @@ class BridgeCore:
                 for n, s in zip(self.plant_names, sensors, strict=True))
         else:
             self._samples = ()
+        for smp in self._samples:
+            err = smp.q - self._reference[smp.name](t)[0]
+            track = self._tracking[smp.name]
+            track[0] = max(track[0], abs(err))
+            track[1] += err * err
+            track[2] += 1
         live = self.live
         self.attached = tuple(n for n in self.plant_names if n in live)
         unpaired = {n for n in self.attached if drops[n].measurement}
@@ -782,7 +797,9 @@ class BridgeCore:
         return end - self.wall_start
 
     def summary(self, now: float | None = None) -> dict:
-        """Steps done, steps/s (wall), counters and reconfigurations, as plain data."""
+        """Steps done, steps/s (wall), counters, reconfigurations and the tracking error
+        |q - q_d| of each module in the plant (over every step, braked or not), as plain
+        data."""
         wall = self.wall_elapsed(now)
         return {
             "scenario": self.scenario.name,
@@ -801,6 +818,9 @@ class BridgeCore:
             "miss_rate": {n: c.missed / max(1, c.accepted + c.missed)
                           for n, c in self.counters.items()},
             "reconfigurations": [r.as_dict() for r in self.reconfigurations],
+            "tracking": {n: {"max_abs_rad": mx, "rms_rad": math.sqrt(ss / c) if c else None,
+                             "samples": c}
+                         for n, (mx, ss, c) in self._tracking.items()},
         }
 
     def recorder(self):

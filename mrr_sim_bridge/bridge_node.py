@@ -49,8 +49,10 @@ from sensor_msgs.msg import JointState
 
 from mrr_ftc_nodes import protocol
 from mrr_ftc_nodes.core.params import ConfigError
+from mrr_ftc_nodes.state_store import write_state
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.bridge_core import (
+    EVENT_TOL_S,
     FAULT_PREFIX,
     PARAMETERS,
     BridgeCore,
@@ -118,6 +120,9 @@ class BridgeNode(Node):
         self.start_timeout = p["start_timeout"]
         self.realtime_factor = p["realtime_factor"]
         self.exit_on_done = p["exit_on_done"]
+        self.summary_file = p["summary_file"]
+        self.clock_period = p["clock_period"]
+        self._clock_t: float | None = None
         self.done = False
         self.summary: dict | None = None
         self.live_set = LiveSet(self.scenario.names)
@@ -350,9 +355,11 @@ class BridgeNode(Node):
         if step is None:
             self._on_done()
             return None
-        stamp = protocol.to_stamp(step.t)
-        self._clock_pub.publish(ClockMsg(clock=stamp))
         t = step.t
+        if self._clock_t is None or t < self._clock_t \
+                or t - self._clock_t >= self.clock_period - EVENT_TOL_S:
+            self._clock_pub.publish(ClockMsg(clock=protocol.to_stamp(t)))
+            self._clock_t = t
         for s in step.samples:
             if s.encoder:
                 self._enc_pub[s.name].publish(protocol.encoder_msg(s.name, t, s.q, s.qdot))
@@ -398,6 +405,12 @@ class BridgeNode(Node):
             self._rt_timer.cancel()
         self.summary = self.core.summary()
         self._log_summary(self.summary)
+        if self.summary_file:
+            try:
+                write_state(self.summary_file, self.summary)
+            except OSError as exc:
+                self.get_logger().error(f"summary_file: cannot write {self.summary_file} "
+                                        f"({exc})")
         self._publish_diagnostics()
 
     def _log_summary(self, s: dict) -> None:

@@ -76,7 +76,7 @@ def test_lockstep_ros_run_equals_the_offline_run(monkeypatch):
 
 
 def test_lockstep_ros_run_with_message_loss_equals_the_offline_run(monkeypatch):
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(9)))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(11)))
     raw = scenario.load_raw(ROOT / "config/scenarios/paper_sec5.yaml")
     raw["duration"] = 3.0
     raw["events"] = [{"t": 2.0, "module": "m1", "actuator_effectiveness": 0.5}]

@@ -1,0 +1,40 @@
+"""Long soak: the lockstep run of test/integration/test_soak.py, for longer and at any rate.
+
+    .venv/bin/python bench/bench_soak.py [--minutes 60] [--rate 100] [--out results/soak]
+
+Prints steps, steps/s, missed steps, fault events, each process's resident memory after the
+warm-up, at the end and its growth (see mrr_ftc_nodes/soak.py for the definitions), and the
+tracking error over the run; writes soak.json and the processes' logs into --out. A rate
+other than 100 Hz needs thresholds calibrated for it (``--thresholds``, written by
+``mrr calibrate paper_sec5 --set control_rate=R --out FILE``). Figures, not assertions.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+from pathlib import Path
+
+from mrr_ftc_nodes.cli import resolve_config
+from mrr_ftc_nodes.soak import default_plan, format_figures, run_soak
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--minutes", type=float, default=60.0, help="simulated minutes")
+    parser.add_argument("--rate", type=float, default=100.0, help="control rate [Hz]")
+    parser.add_argument("--thresholds", default="paper_sec5_100hz.thresholds.yaml")
+    parser.add_argument("--out", default="results/soak")
+    args = parser.parse_args()
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 90))
+    # SIGTERM ends the run like Ctrl-C, so the processes started are stopped by PID
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    plan = default_plan(minutes=args.minutes, control_rate=args.rate,
+                        thresholds_file=resolve_config(args.thresholds),
+                        timeout_s=max(1800.0, 60.0 * args.minutes))
+    print(format_figures(run_soak(plan, Path(args.out))))
+
+
+if __name__ == "__main__":
+    main()
