@@ -13,7 +13,7 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 90 + 1 )))
 export ROS_DOMAIN_ID
 
-.PHONY: demo test bench install clean
+.PHONY: demo test bench soak install clean
 
 install: $(STAMP)
 
@@ -37,6 +37,10 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_offline.py
 	$(BIN)/python bench/bench_scaling.py
 	$(BIN)/python bench/bench_lockstep.py
+	$(BIN)/python bench/bench_loss.py
+
+soak: $(STAMP)
+	$(BIN)/python bench/bench_soak.py --minutes 60
 
 clean:
 	rm -rf $(VENV) build install log results *.egg-info

@@ -4,10 +4,10 @@ joint_module processes, fault-free with the payload toggled every minute.
 No step is missed or answered late by any module, no fault event is logged, tracking stays
 within the 2 mrad of the Section V targets, every process exits cleanly, and no process's
 resident memory grows by more than MEMORY_GROWTH_BOUND between the end of the warm-up (first
-20 % of the run) and the last 20 % of the run. The bound is about 100 times the growth
-measured over 10 minutes (README, "Failure handling"), far below what a per-step leak of even
-100 bytes (6 MB over the 60,000 steps) would add, so a leak fails the test. bench/bench_soak.py
-runs longer.
+20 % of the run) and the last 20 % of the run. The bound is about 60 times the growth
+measured over 10 minutes (at most 0.07 MiB; README, "Failure handling") and below what a
+per-step leak of 100 bytes (6 MB over the 60,000 steps) would add, so such a leak fails.
+bench/bench_soak.py runs longer.
 """
 from mrr_ftc_nodes.soak import default_plan, format_figures, run_soak
 from test.rosutil import domain_for
