@@ -1,7 +1,7 @@
 """ROS figures: lockstep steps per second with N module processes, realtime late-command
 rate, and the time from SIGKILL of a module process to the bridge noticing it.
 
-    make bench-ros     (or: .venv/bin/python bench/bench_lockstep.py [--seconds S])
+    make bench         (or: .venv/bin/python bench/bench_lockstep.py [--seconds S])
 
 The bridge runs in this process (its summary is read directly); every module is its own
 process (`python -m mrr_ftc_nodes.joint_module_node`), as in the demo. Chains of 6 and 12
@@ -24,6 +24,7 @@ import yaml
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.bridge_node import BridgeNode
 
@@ -105,6 +106,7 @@ def main():
     args = parser.parse_args()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 90))
+    configure_dds()
     print(f"lockstep, 1 kHz control, {args.seconds:g} s simulated, one process per module:")
     print(f"  {'modules':>7} {'steps/s':>8} {'missed':>7}")
     for n in args.sizes:

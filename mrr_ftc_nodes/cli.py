@@ -25,18 +25,10 @@ from pathlib import Path
 import yaml
 
 from mrr_ftc_nodes.core.params import ConfigError
+from mrr_ftc_nodes.share import configure_dds, package_share
 
 BRIDGE_NODE = "/mrr/sim_bridge"
 
-
-def _package_share() -> Path:
-    """share/mrr_ftc of the installed package, or the source tree when run from it."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return Path(get_package_share_directory("mrr_ftc"))
-    except (ImportError, LookupError, OSError, ValueError):
-        return Path(__file__).resolve().parent.parent
 
 
 def resolve_config(path: str) -> Path:
@@ -45,7 +37,7 @@ def resolve_config(path: str) -> Path:
     p = Path(path)
     if p.exists():
         return p
-    share = _package_share() / "config"
+    share = package_share() / "config"
     for candidate in (share / path, share / "scenarios" / path,
                       share / "scenarios" / f"{path}.yaml"):
         if candidate.exists():
@@ -382,6 +374,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    configure_dds()          # before any node of this process and the processes it starts
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args: list[str] = []
     if "--ros-args" in argv:                      # passed through to the node untouched

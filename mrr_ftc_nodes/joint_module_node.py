@@ -49,6 +49,7 @@ from mrr_ftc_nodes.core import params
 from mrr_ftc_nodes.core.module import OK, JointModuleCore
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.core.trajectory import TRAJECTORY_TYPES, from_spec
+from mrr_ftc_nodes.share import configure_dds
 from mrr_ftc_nodes.state_store import EventLog, read_state, write_state
 
 MODULE_NAME = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
@@ -397,6 +398,7 @@ def _module_from_args(context) -> str:
 
 
 def main(args: list[str] | None = None) -> int:
+    configure_dds()
     rclpy.init(args=args)
     node = None
     try:

@@ -75,6 +75,11 @@ RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                         durability=DurabilityPolicy.VOLATILE)
 
 # The command stream also proves the module is alive (liveliness lease, see module docstring).
+# TRANSIENT_LOCAL: a bridge (re)started next to running modules matches each command writer
+# on its side before the writer has matched the bridge's reader; a command written in between
+# would never reach it (measured: the first steps of a restarted bridge timed out), while
+# with a history the writer delivers it once it matches. Older commands delivered the same
+# way carry old stamps, which the bridge counts as late or wrong and ignores.
 # MANUAL_BY_TOPIC, asserted by the module every LIVELINESS_ASSERT_S: with AUTOMATIC the
 # assertion goes through the participant's shared liveliness writer, which a SIGKILLed peer
 # (a reader that never acknowledges) could hold up past the lease, so healthy modules were
@@ -82,7 +87,7 @@ RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
 LIVELINESS_ASSERT_S = 0.05
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=MAX_MODULES,
                          reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
                          liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
                          liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE_S))
 

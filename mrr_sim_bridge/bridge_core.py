@@ -70,6 +70,10 @@ COUNTER_FIELDS = ("accepted", "late", "wrong_stamp", "invalid", "missed", "dupli
                   "unexpected", "dropped", "measurements_dropped")
 EVENT_TOL_S = 1e-9  # an event at t is due at the first control instant t_k >= t - EVENT_TOL_S
 SUSPECT_GRACE_S = 0.1  # a suspect (see BridgeCore.set_live) must answer within this [s]
+# Step 0 waits at least this long: a bridge started next to running modules has matched
+# their command writers before those have matched its reader, and a step-0 command reaches
+# it only once they have (COMMAND_QOS keeps it for that), measured up to about 1 s here.
+FIRST_STEP_TIMEOUT_S = 5.0
 
 
 # ---------------------------------------------------------------------------- parameters
@@ -656,8 +660,10 @@ class BridgeCore:
         return self.phase is Phase.AWAITING and not self._awaiting
 
     def expired(self, now: float) -> bool:
-        """The current step has waited step_timeout (lockstep)."""
-        return self.phase is Phase.AWAITING and now - self.step_wall >= self.step_timeout
+        """The current step has waited step_timeout (lockstep; step 0: at least
+        FIRST_STEP_TIMEOUT_S)."""
+        timeout = self.step_timeout if self.k else max(self.step_timeout, FIRST_STEP_TIMEOUT_S)
+        return self.phase is Phase.AWAITING and now - self.step_wall >= timeout
 
     def finish_step(self) -> None:
         """Count misses, apply the policy to modules not live, apply commands, advance."""

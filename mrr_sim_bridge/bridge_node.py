@@ -49,6 +49,7 @@ from sensor_msgs.msg import JointState
 
 from mrr_ftc_nodes import protocol
 from mrr_ftc_nodes.core.params import ConfigError
+from mrr_ftc_nodes.share import configure_dds
 from mrr_ftc_nodes.state_store import write_state
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.bridge_core import (
@@ -479,6 +480,7 @@ class BridgeNode(Node):
 
 def main(args=None) -> int:
     """``python -m mrr_sim_bridge.bridge_node --ros-args -p scenario:=FILE``."""
+    configure_dds()
     rclpy.init(args=args)
     node = None
     code = 0

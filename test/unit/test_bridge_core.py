@@ -13,6 +13,7 @@ import pytest
 from mrr_sim_bridge import runner, scenario
 from mrr_sim_bridge.bridge_core import (
     COUNTER_FIELDS,
+    FIRST_STEP_TIMEOUT_S,
     PARAMETERS,
     BridgeCore,
     LiveSet,
@@ -192,6 +193,17 @@ def test_commands_before_start_or_from_a_module_not_attached_are_unexpected():
     assert step.samples[0].name == "m1" and len(step.samples) == 1
     assert core.offer_command("m2", step.key, ["m2"], [1.0]) is Verdict.UNEXPECTED
     assert core.counters["m2"].unexpected == 1
+
+
+def test_the_first_step_waits_longer_for_late_matched_command_writers():
+    core = make_core(step_timeout=0.5)
+    step = core.begin_step(now=10.0)
+    assert not core.expired(10.5) and not core.expired(10.0 + FIRST_STEP_TIMEOUT_S - 0.01)
+    assert core.expired(10.0 + FIRST_STEP_TIMEOUT_S)
+    answer(core, step)
+    core.finish_step()
+    core.begin_step(now=20.0)
+    assert core.expired(20.5)                 # from step 1 on: step_timeout
 
 
 def test_timeout_counts_a_miss_and_holds_the_last_command():

@@ -1,0 +1,31 @@
+"""Where the package's shared files are: share/mrr_ftc of the install, or the source tree."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+DDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def package_share() -> Path:
+    """share/mrr_ftc of the installed package, or the source tree when run from it."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory("mrr_ftc"))
+    except (ImportError, LookupError, OSError, ValueError):
+        return Path(__file__).resolve().parent.parent
+
+
+def configure_dds() -> str | None:
+    """Use the project's Fast DDS profile (config/fastdds_profile.xml: 50 ms heartbeats of
+    reliable writers) unless the user set a profile file; call before the first node of the
+    process. Children started afterwards inherit it. Returns the profile in use, if any."""
+    for name in DDS_PROFILE_VARIABLES:
+        if os.environ.get(name):
+            return os.environ[name]
+    profile = package_share() / "config" / "fastdds_profile.xml"
+    if not profile.is_file():
+        return None
+    os.environ[DDS_PROFILE_VARIABLES[0]] = str(profile)
+    return str(profile)
