@@ -226,9 +226,12 @@ def _set_bridge(values: dict) -> int:
 
     def run(node):
         results = tools.set_parameters(node, BRIDGE_NODE, values)
-        failed = [r.reason for r in results if not r.successful]
-        for reason in failed:
-            print(f"mrr: error: refused by {BRIDGE_NODE}: {reason}", file=sys.stderr)
+        failed = [(name, r.reason) for name, r in zip(values, results, strict=True)
+                  if not r.successful]
+        for name, reason in failed:
+            if "undeclared" in reason:
+                reason = "no such parameter (is the module in the running scenario?)"
+            print(f"mrr: error: {name} refused by {BRIDGE_NODE}: {reason}", file=sys.stderr)
         if not failed:
             print(", ".join(f"{k} = {v:g}" for k, v in values.items()) + f" set on {BRIDGE_NODE}")
         return 2 if failed else 0

@@ -242,7 +242,7 @@ class PIDController:
         self.integral = 0.0
         self.theta_hat = self._inner.theta_hat
 
-    def update(self, dt, q, qdot, tau_s, q_d, qdot_d, qddot_d) -> ControlOutput:
+    def update(self, dt, q, qdot, tau_s, q_d, qdot_d, qddot_d, adapt=True) -> ControlOutput:
         out = self._inner.update(dt, q, qdot, tau_s, q_d, qdot_d, qddot_d)
         tau = out.tau_c - self.k_i * self.integral
         saturated = abs(tau) > self.limit
@@ -264,7 +264,7 @@ class HeldCommand:
         self.saturated = False
         self.theta_hat = []
 
-    def update(self, dt, q, qdot, tau_s, q_d, qdot_d, qddot_d) -> ControlOutput:
+    def update(self, dt, q, qdot, tau_s, q_d, qdot_d, qddot_d, adapt=True) -> ControlOutput:
         q_e = q - q_d
         return ControlOutput(self.tau, q_e, qdot - qdot_d + self.lam * q_e, self.saturated)
 

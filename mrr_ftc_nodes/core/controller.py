@@ -26,6 +26,10 @@ Discretisation choices (the paper gives the continuous law only):
   bounded estimates whatever the noise, and K_tau down to healthy/upper-bound stays reachable.
 * The command is saturated at ``torque_limit``; while saturated the adaptation is frozen
   (anti-windup), since the tracking error then says nothing about the parameter error.
+  For the same reason the caller freezes it (``adapt=False``) while a (re)started module's
+  start blend is far from q_d (``start_adaptation_hold``): measured, a restarted module that
+  adapted while the bridge still braked its joint for 0.1-0.8 s lost its resumed estimate
+  and tracked 1.5-12 times worse afterwards.
 * ``sat(qdot)`` in Y may use a narrow boundary layer (``friction_sign_width``) so that encoder
   noise around zero speed does not toggle the full friction compensation every sample.
 """
@@ -83,8 +87,9 @@ class AdaptiveController:
                           for v, lo, hi in zip(values, self._lo, self._hi, strict=True)]
 
     def update(self, dt: float, q: float, qdot: float, tau_s: float,
-               q_d: float, qdot_d: float, qddot_d: float) -> ControlOutput:
-        """Command for this sample; then integrate (22) over the coming period ``dt``."""
+               q_d: float, qdot_d: float, qddot_d: float, adapt: bool = True) -> ControlOutput:
+        """Command for this sample; then integrate (22) over the coming period ``dt``
+        (unless ``adapt`` is False)."""
         c = self.config
         q_e = q - q_d                                        # eq. (20)
         qdot_e = qdot - qdot_d
@@ -102,7 +107,7 @@ class AdaptiveController:
         saturated = abs(tau) > limit
         if saturated:
             tau = math.copysign(limit, tau)
-        else:
+        if adapt and not saturated:
             rates, lo, hi = self._rates, self._lo, self._hi
             for j in range(6):
                 v = th[j] - dt * rates[j] * y[j] * q_r       # eq. (22), projected

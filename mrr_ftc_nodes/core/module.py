@@ -84,9 +84,13 @@ class JointModuleCore:
         q_d, qdot_d, qddot_d = self.trajectory(t)
         if first:
             self._start_blend(t, q - q_d, qdot - qdot_d)
+        adapt = True
         if self._blend is not None:
+            q_d0 = q_d
             q_d, qdot_d, qddot_d = self._blended(t, q_d, qdot_d, qddot_d)
-        out = self.controller.update(self.control_period, q, qdot, tau_s, q_d, qdot_d, qddot_d)
+            adapt = abs(q_d - q_d0) <= self.config.controller.start_adaptation_hold
+        out = self.controller.update(self.control_period, q, qdot, tau_s, q_d, qdot_d, qddot_d,
+                                     adapt)
         self._tau_applied = out.tau_c
         return ModuleOutput(out.tau_c, residual, self.detector.fault, rising, k_hat, q_d,
                             out.q_e, OK)

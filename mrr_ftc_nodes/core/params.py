@@ -95,6 +95,11 @@ class ControllerConfig:
         0.5, "a module (re)started away from its trajectory follows q_d plus the start error "
         "decaying critically damped with this time constant, instead of jumping to q_d "
         "(0 = jump) [s]", ge=0.0)
+    start_adaptation_hold: float = setting(
+        1e-3, "eq. (22) is frozen while the start blend's offset from q_d exceeds this: the "
+        "blend is the hand-over from the brake (the bridge may still hold it until the "
+        "module's first command arrives) or a stopped joint, and adapting through it learns "
+        "the hand-over, not the joint [rad]", gt=0.0)
     torque_limit: float = setting(300.0, "|tau_c| saturation of the motor command [N m]",
                                   gt=0.0)
 

@@ -93,7 +93,8 @@ def lockstep_reproduces_runner(ros):
     for name in scen.names:
         assert summary["counters"][name] == {"accepted": 2001, "late": 0, "wrong_stamp": 0,
                                              "invalid": 0, "missed": 0, "duplicate": 0,
-                                             "unexpected": 0}
+                                             "unexpected": 0, "dropped": 0,
+                                             "measurements_dropped": 0}
     assert [r["kind"] for r in summary["reconfigurations"]] == ["live"] * 3
     assert bridge.core.k_true["m3"] == 0.3
     # the bridge's own record gives the same tracking metrics as the offline run

@@ -100,3 +100,25 @@ def test_a_module_started_off_its_trajectory_blends_in_smoothly():
     core2 = JointModuleCore(build_module_config(), paper_sec5(), DT)
     core2.step(5.0, q0, 0.0, 0.0)
     assert core2.step(5.0 + 25 * tau, q_d_late, 0.0, 0.0).q_d == q_d_late  # blend is gone
+
+
+def test_adaptation_holds_while_the_start_blend_is_far_from_the_trajectory():
+    """A module restarted next to a braked joint: the joint does not follow the blend, yet
+    the estimate stays as resumed until the blend offset is within start_adaptation_hold;
+    then (22) runs again."""
+    config = build_module_config()
+    core = JointModuleCore(config, paper_sec5(), DT)
+    resumed = list(core.controller.theta_hat)
+    t0, q_braked = 5.0, 0.8
+    offsets = []
+    for k in range(int(1.0 / DT)):                     # 1 s on the brake
+        out = core.step(t0 + k * DT, q_braked, 0.0, 0.0)
+        offsets.append(abs(out.q_d - paper_sec5()(t0 + k * DT)[0]))
+    assert min(offsets) > config.controller.start_adaptation_hold
+    assert core.controller.theta_hat == resumed
+    late = t0 + 25 * config.controller.start_blend_time   # blend over: tracking error adapts
+    traj = paper_sec5()
+    for k in range(200):
+        q_d, qdot_d, _ = traj(late + k * DT)
+        core.step(late + k * DT, q_d + 0.01, qdot_d, 0.0)
+    assert core.controller.theta_hat != resumed

@@ -1,0 +1,54 @@
+"""`mrr fault` and `mrr payload` end to end: the CLI process sets the running bridge's
+run-time parameters, the change reaches the plant at the next step, and refused values give
+a non-zero exit status with the reason."""
+import subprocess
+import sys
+from pathlib import Path
+
+from rclpy.parameter import Parameter
+
+from mrr_sim_bridge import scenario
+from mrr_sim_bridge.bridge_node import BridgeNode
+from test.rosutil import domain_for, ros_context, spin_until
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def run_cli(ex, *args):
+    """Run `mrr ARGS` while this process spins the bridge; (exit status, stdout, stderr)."""
+    proc = subprocess.Popen([sys.executable, "-m", "mrr_ftc_nodes.cli", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert spin_until(ex, lambda: proc.poll() is not None, timeout=60.0), "mrr did not end"
+    out, err = proc.communicate()
+    return proc.returncode, out, err
+
+
+def test_mrr_fault_and_payload_reach_the_running_bridge(monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(16)))
+    raw = scenario.load_raw(ROOT / "config/scenarios/paper_sec5.yaml")
+    raw.update(duration=3600.0, events=[])
+    scen = scenario.from_dict(raw)
+    with ros_context() as (ctx, ex):
+        # no module nodes: the bridge starts at once and steps the braked chain
+        bridge = BridgeNode(scenario=scen, context=ctx, parameter_overrides=[
+            Parameter("start_timeout", value=0.01)])
+        ex.add_node(bridge)
+        try:
+            assert spin_until(ex, lambda: bridge.core.k > 10, timeout=30.0)
+            code, out, err = run_cli(ex, "fault", "m1", "0.5")
+            assert code == 0, err
+            assert "fault.m1 = 0.5 set on /mrr/sim_bridge" in out
+            assert spin_until(ex, lambda: bridge.core.k_true["m1"] == 0.5, timeout=5.0)
+            assert bridge.core.k_true["m2"] == bridge.core.k_true["m3"] == 1.0
+
+            code, out, err = run_cli(ex, "payload", "2.0")
+            assert code == 0, err
+            assert spin_until(ex, lambda: bridge.core.payload_mass == 2.0, timeout=5.0)
+
+            code, _, err = run_cli(ex, "fault", "m1", "1.5")      # refused by the CLI
+            assert code == 2 and "effectiveness: must be in [0, 1], got 1.5" in err
+            code, _, err = run_cli(ex, "fault", "m9", "0.5")      # refused by the bridge
+            assert code == 2 and "fault.m9 refused by /mrr/sim_bridge: no such parameter" in err
+            assert bridge.core.k_true["m1"] == 0.5
+        finally:
+            bridge.destroy_node()
