@@ -135,26 +135,35 @@ def prepare_inputs(plan: DemoPlan, out_dir: Path) -> tuple[Path, Path]:
     raw = scenario_mod.load_raw(plan.scenario)
     raw["control_rate"] = plan.control_rate
     raw["thresholds_file"] = str(plan.thresholds_file)
+    return write_inputs(raw, out_dir)
+
+
+def write_inputs(raw: dict, folder: Path) -> tuple[Path, Path]:
+    """``folder/scenario.yaml`` (validated) and the module nodes' ``folder/params.yaml``."""
     scen = scenario_mod.from_dict(raw)
-    scen_file, params_file = out_dir / "scenario.yaml", out_dir / "params.yaml"
-    out_dir.mkdir(parents=True, exist_ok=True)
+    scen_file, params_file = folder / "scenario.yaml", folder / "params.yaml"
+    folder.mkdir(parents=True, exist_ok=True)
     scen_file.write_text(yaml.safe_dump(raw, sort_keys=False))
     params_file.write_text(scenario_mod.params_file_text(scen, str(scen_file)))
     return scen_file, params_file
+
+
+def fresh_run_folders(folder: Path) -> tuple[Path, Path]:
+    """``folder/logs`` and ``folder/state``, created or emptied: a new run starts from
+    nothing."""
+    logs, state = folder / "logs", folder / "state"
+    for sub in (logs, state):
+        sub.mkdir(parents=True, exist_ok=True)
+        for old in sub.iterdir():
+            old.unlink()
+    return logs, state
 
 
 def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
     scen_file, params_file = prepare_inputs(plan, out_dir)
     scen = scenario_mod.load(scen_file)
     env = ros_env()
-    logs, state_dir = out_dir / "logs", out_dir / "state"
-    logs.mkdir(parents=True, exist_ok=True)
-    if state_dir.exists():                     # a new run starts from nothing
-        for old in state_dir.iterdir():
-            old.unlink()
-    state_dir.mkdir(exist_ok=True)
-    for old in logs.iterdir():
-        old.unlink()
+    logs, state_dir = fresh_run_folders(out_dir)
     procs: dict[str, subprocess.Popen] = {}
 
     def start(name: str, cmd: list[str]) -> subprocess.Popen:

@@ -27,10 +27,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
 from mrr_ftc_nodes.cli import apply_overrides
-from mrr_ftc_nodes.demo import _stop, module_command, ros_env
+from mrr_ftc_nodes.demo import _stop, fresh_run_folders, module_command, ros_env, write_inputs
 from mrr_sim_bridge import scenario as scenario_mod
 
 LOW_RATE_OVERRIDES = ("modules.*.controller.lam=50",)   # lambda dt = 0.5 at 100 Hz
@@ -111,12 +109,7 @@ def prepare(plan: SoakPlan, folder: Path) -> tuple[Path, Path]:
     raw["events"] = [{"t": plan.payload_period_s * (i + 1),
                       "payload_mass": plan.payload_mass if i % 2 == 0 else 0.0}
                      for i in range(n_changes) if plan.payload_period_s * (i + 1) < duration]
-    scen = scenario_mod.from_dict(raw)
-    folder.mkdir(parents=True, exist_ok=True)
-    scen_file, params_file = folder / "scenario.yaml", folder / "params.yaml"
-    scen_file.write_text(yaml.safe_dump(raw, sort_keys=False))
-    params_file.write_text(scenario_mod.params_file_text(scen, str(scen_file)))
-    return scen_file, params_file
+    return write_inputs(raw, folder)
 
 
 def run_soak(plan: SoakPlan, folder: Path) -> SoakResult:
@@ -124,11 +117,7 @@ def run_soak(plan: SoakPlan, folder: Path) -> SoakResult:
     scen_file, params_file = prepare(plan, folder)
     scen = scenario_mod.load(scen_file)
     env = ros_env()
-    logs, state = folder / "logs", folder / "state"
-    for sub in (logs, state):
-        sub.mkdir(exist_ok=True)
-        for old in sub.iterdir():
-            old.unlink()
+    logs, state = fresh_run_folders(folder)
     summary_file = folder / "bridge_summary.json"
     summary_file.unlink(missing_ok=True)
     procs: dict[str, subprocess.Popen] = {}
