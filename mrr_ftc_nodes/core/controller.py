@@ -29,7 +29,7 @@ Discretisation choices (the paper gives the continuous law only):
   For the same reason the caller freezes it (``adapt=False``) while a (re)started module's
   start blend is far from q_d (``start_adaptation_hold``): measured, a restarted module that
   adapted while the bridge still braked its joint for 0.1-0.8 s lost its resumed estimate
-  and tracked 1.5-12 times worse afterwards.
+  and tracked 1.6-15 times worse afterwards (0.15-1.45 against 0.096 mrad RMS).
 * ``sat(qdot)`` in Y may use a narrow boundary layer (``friction_sign_width``) so that encoder
   noise around zero speed does not toggle the full friction compensation every sample.
 """
