@@ -52,15 +52,11 @@ from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import configure_dds
 from mrr_ftc_nodes.state_store import write_state
 from mrr_sim_bridge import scenario as scenario_mod
-from mrr_sim_bridge.bridge_core import (
-    EVENT_TOL_S,
+from mrr_sim_bridge.bridge_core import EVENT_TOL_S, BridgeCore, LiveSet, Phase, StepSamples
+from mrr_sim_bridge.bridge_params import (
     FAULT_PREFIX,
     PARAMETERS,
-    BridgeCore,
-    LiveSet,
     ParamSpec,
-    Phase,
-    StepSamples,
     check_choice,
     runtime_parameters,
 )

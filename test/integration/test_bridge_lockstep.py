@@ -15,8 +15,9 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 
 from mrr_sim_bridge import report, runner, scenario
-from mrr_sim_bridge.bridge_core import PARAMETERS, Phase, runtime_parameters
+from mrr_sim_bridge.bridge_core import Phase
 from mrr_sim_bridge.bridge_node import BridgeNode
+from mrr_sim_bridge.bridge_params import PARAMETERS, runtime_parameters
 from test.integration.bridge_responder import Responder
 from test.rosutil import domain_for, ros_context, spin_until
 
