@@ -14,15 +14,13 @@ from mrr_sim_bridge import runner, scenario
 from mrr_sim_bridge.bridge_core import (
     COUNTER_FIELDS,
     FIRST_STEP_TIMEOUT_S,
-    PARAMETERS,
     BridgeCore,
     LiveSet,
     Phase,
     Verdict,
-    check_choice,
-    runtime_parameters,
     stamp_key_of,
 )
+from mrr_sim_bridge.bridge_params import PARAMETERS, check_choice, runtime_parameters
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "config/scenarios/paper_sec5.yaml"
