@@ -13,7 +13,7 @@ import statistics
 import time
 from pathlib import Path
 
-from mrr_sim_bridge import runner, scenario
+from mrr_sim_bridge import closed_loop, runner, scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -61,7 +61,7 @@ def core_costs(scen, steps=20000):
 
 
 def physics_cost(scen, steps=20000):
-    plant = runner.build_plant(scen)
+    plant = closed_loop.build_plant(scen)
     plant.apply_commands([10.0] * plant.n)
     t0 = time.perf_counter()
     plant.advance(steps)

@@ -36,7 +36,7 @@ Discretisation choices (the paper gives the continuous law only):
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 from mrr_ftc_nodes.core.params import ControllerConfig, NominalModel
 
@@ -63,6 +63,18 @@ class ControlOutput(NamedTuple):
     q_e: float
     q_r: float
     saturated: bool
+
+
+class Controller(Protocol):
+    """What a module core needs of its controller (the adaptive one here; the evaluation
+    plugs baselines in through the same interface)."""
+
+    theta_hat: list[float]
+
+    def update(self, dt: float, q: float, qdot: float, tau_s: float, q_d: float,
+               qdot_d: float, qddot_d: float, adapt: bool = True) -> ControlOutput: ...
+
+    def load_state(self, theta_hat) -> None: ...
 
 
 class AdaptiveController:

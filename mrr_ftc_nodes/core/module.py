@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from mrr_ftc_nodes.core.controller import AdaptiveController
+from mrr_ftc_nodes.core.controller import AdaptiveController, Controller
 from mrr_ftc_nodes.core.detector import FaultDetector
 from mrr_ftc_nodes.core.health import EffectivenessEstimator
 from mrr_ftc_nodes.core.observer import VelocityObserver
@@ -44,16 +44,21 @@ class ModuleOutput(NamedTuple):
 
 
 class JointModuleCore:
-    """Controller (20)-(23), observer (34)-(38), detector and K_tau estimator of one module."""
+    """Controller (20)-(23), observer (34)-(38), detector and K_tau estimator of one module.
+
+    ``controller`` replaces the adaptive controller by another one with the same interface
+    (:class:`~mrr_ftc_nodes.core.controller.Controller`; the evaluation's baselines)."""
 
     def __init__(self, config: ModuleConfig, trajectory: SineTrajectory,
-                 control_period: float):
+                 control_period: float, controller: Controller | None = None):
         if not (math.isfinite(control_period) and control_period > 0.0):
             raise ValueError(f"control_period: must be > 0 s, got {control_period!r}")
         self.config = config
         self.trajectory = trajectory
         self.control_period = control_period
-        self.controller = AdaptiveController(config.controller, config.nominal)
+        self.controller: Controller = (
+            AdaptiveController(config.controller, config.nominal) if controller is None
+            else controller)
         self.observer = VelocityObserver(config.observer, config.nominal)
         self.detector = FaultDetector(config.detector)
         self.health = EffectivenessEstimator(config.health, config.nominal,

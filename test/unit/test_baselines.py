@@ -121,7 +121,7 @@ def test_momentum_observer_isolates_a_fault_and_estimates_the_lost_torque(rate):
 
 def test_momentum_observer_numpy_path_matches_python_path(monkeypatch):
     _, r_py, _ = _gmo_run(fault_joint=2, duration=0.8)
-    monkeypatch.setattr(baselines, "_PYTHON_UPTO", 0)
+    monkeypatch.setattr(baselines.detectors, "PYTHON_UPTO", 0)
     _, r_np, _ = _gmo_run(fault_joint=2, duration=0.8)
     np.testing.assert_allclose(r_np, r_py, rtol=1e-9, atol=1e-9)
 
@@ -253,16 +253,18 @@ def test_alarm_episodes_and_latched_flag():
 
 
 # --------------------------------------------------------------------------- scenario hooks
-def test_runner_delegates_an_evaluation_block(tmp_path):
+def test_an_evaluation_block_runs_through_the_baselines_not_the_runner(tmp_path):
     raw = sec5(("evaluation", {"controller": "pid", "detector": "gmo",
                                "thresholds": {"m1": 60.0, "m2": 60.0, "m3": 60.0}}))
-    result = runner.run(scenario.from_dict(raw), tmp_path, plots=False)
+    with pytest.raises(ConfigError, match="evaluation: this scenario names a baseline"):
+        runner.run(scenario.from_dict(raw))
+    result = baselines.run(scenario.from_dict(raw), tmp_path, plots=False)
     assert result.metrics["controller"] == "pid" and result.metrics["detector"] == "gmo"
     assert result.metrics["m1"]["threshold_rad_s"] == 60.0
     assert (tmp_path / "metrics.json").exists()
     raw["evaluation"].pop("thresholds")
     with pytest.raises(ConfigError, match=r"evaluation.thresholds.m1: required"):
-        runner.run(scenario.from_dict(raw))
+        baselines.run(scenario.from_dict(raw))
     raw["evaluation"]["controller"] = "lqr"
     with pytest.raises(ConfigError, match="evaluation.controller"):
         scenario.from_dict(raw)
