@@ -52,7 +52,7 @@ from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import configure_dds
 from mrr_ftc_nodes.state_store import write_state
 from mrr_sim_bridge import scenario as scenario_mod
-from mrr_sim_bridge.bridge_core import EVENT_TOL_S, BridgeCore, LiveSet, Phase, StepSamples
+from mrr_sim_bridge.bridge_core import BridgeCore
 from mrr_sim_bridge.bridge_params import (
     FAULT_PREFIX,
     PARAMETERS,
@@ -60,6 +60,9 @@ from mrr_sim_bridge.bridge_params import (
     check_choice,
     runtime_parameters,
 )
+from mrr_sim_bridge.bridge_records import Phase, StepSamples
+from mrr_sim_bridge.closed_loop import EVENT_TOL_S
+from mrr_sim_bridge.live_set import LiveSet
 
 NODE_NAME = "sim_bridge"
 NAMESPACE = protocol.NAMESPACE_ROOT

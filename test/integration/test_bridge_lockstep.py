@@ -15,9 +15,9 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 
 from mrr_sim_bridge import report, runner, scenario
-from mrr_sim_bridge.bridge_core import Phase
 from mrr_sim_bridge.bridge_node import BridgeNode
 from mrr_sim_bridge.bridge_params import PARAMETERS, runtime_parameters
+from mrr_sim_bridge.bridge_records import Phase
 from test.integration.bridge_responder import Responder
 from test.rosutil import domain_for, ros_context, spin_until
 
@@ -183,7 +183,7 @@ def realtime_rate(ros):
 
 def test_core_stamp_keys_equal_the_protocol_ones():
     from mrr_ftc_nodes import protocol
-    from mrr_sim_bridge.bridge_core import stamp_key_of
+    from mrr_ftc_nodes.core.timebase import to_ns as stamp_key_of
 
     dt = 1.0 / 1000.0
     for k in (0, 1, 7, 999, 6592, 59999, 60000, 3_600_000):

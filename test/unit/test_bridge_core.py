@@ -10,17 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mrr_ftc_nodes.core.timebase import to_ns as stamp_key_of
 from mrr_sim_bridge import runner, scenario
-from mrr_sim_bridge.bridge_core import (
-    COUNTER_FIELDS,
-    FIRST_STEP_TIMEOUT_S,
-    BridgeCore,
-    LiveSet,
-    Phase,
-    Verdict,
-    stamp_key_of,
-)
+from mrr_sim_bridge.bridge_core import FIRST_STEP_TIMEOUT_S, BridgeCore
 from mrr_sim_bridge.bridge_params import PARAMETERS, check_choice, runtime_parameters
+from mrr_sim_bridge.bridge_records import COUNTER_FIELDS, Phase, Verdict
+from mrr_sim_bridge.live_set import LiveSet
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "config/scenarios/paper_sec5.yaml"
