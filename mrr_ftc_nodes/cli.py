@@ -111,11 +111,12 @@ def print_summary(metrics: dict, names, out=sys.stdout) -> None:
 
 
 def cmd_scenario(args) -> int:
-    from mrr_sim_bridge import runner, scenario
+    from mrr_sim_bridge import baselines, runner, scenario
 
     scen = scenario.from_dict(_load_scenario_raw(args.file, args.set))
-    result = runner.run(scen, Path(args.out), progress=not args.quiet, plots=not args.no_plots,
-                        csv_rate=args.csv_rate)
+    run = runner.run if scen.evaluation is None else baselines.run
+    result = run(scen, Path(args.out), progress=not args.quiet, plots=not args.no_plots,
+                 csv_rate=args.csv_rate)
     print(f"{scen.name}: {scen.duration:g} s at {scen.control_rate:g} Hz simulated in "
           f"{result.metrics['wall_time_s']:.1f} s")
     print_summary(result.metrics, scen.names)

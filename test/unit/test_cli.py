@@ -1,4 +1,6 @@
 """The mrr command: user errors are one line and exit status 2, overrides work."""
+import json
+
 import pytest
 
 from mrr_ftc_nodes import cli
@@ -26,3 +28,11 @@ def test_apply_overrides_on_lists_and_removal():
         cli.apply_overrides(raw, ["novalue"])
     with pytest.raises(ConfigError, match="no list item '7'"):
         cli.apply_overrides(raw, ["modules.7.x=1"])
+
+
+def test_scenario_with_an_evaluation_block_runs_the_baseline(tmp_path, capsys):
+    code = cli.main(["scenario", "paper_sec6", "--out", str(tmp_path), "--no-plots", "--quiet",
+                     "--set", "duration=0.5", "--set", "evaluation.controller=pid"])
+    assert code == 0, capsys.readouterr().err
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["controller"] == "pid" and metrics["detector"] == "ours"
