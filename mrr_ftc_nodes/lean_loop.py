@@ -1,0 +1,134 @@
+"""The per-step data path outside the rclpy executor: one persistent wait set over only the
+per-step entities, messages taken as CDR bytes, everything else served by the executor
+between steps.
+
+Why: every ``Executor.spin_once`` builds a new wait set over every entity of its nodes (the
+parameter services included), creates a timer for its timeout, wraps each callback in a task
+and wakes itself again; a message taken as an object is rebuilt field by field through its
+Python constructor. At a 1 kHz lockstep that Python layer, not DDS, is what limits the rate.
+
+How:
+
+* the per-step subscriptions and timers are created in a :class:`LeanGroup`. While no
+  :class:`LeanLoop` runs, the group is an ordinary reentrant callback group: a node spun by
+  any executor (in-process tests, composed nodes) works as usual, its per-step callbacks
+  receive raw CDR ``bytes`` (subscriptions created with ``raw=True``);
+* :meth:`LeanLoop.run` takes them over (the group then tells the executor it cannot execute
+  them, so the executor never waits on or takes from them) and waits on one
+  ``_rclpy.WaitSet`` (the low-level wait set ``rclpy.wait_for_message`` uses) over them and
+  the SIGINT guard condition; each ready subscription is drained with
+  ``take_message(type, raw=True)``, each ready timer is called;
+* every ``housekeeping_s`` the executor is spun with a zero timeout a few times for the
+  rest: parameter services (``mrr fault``, ``ros2 param set``), liveliness events,
+  diagnostics, heartbeats, state snapshots, ``/clock``.
+
+A stalled housekeeping delays only those entities; the per-step path never waits for them.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import Executor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerGuardCondition
+from rclpy.subscription import Subscription
+
+HOUSEKEEPING_S = 0.02      # how often the executor serves the non-per-step entities [s]
+HOUSEKEEPING_SPINS = 2     # spin_once(0) calls per housekeeping (one callback each)
+
+
+class LeanGroup(ReentrantCallbackGroup):
+    """Callback group of the per-step entities: served by the executor until a
+    :class:`LeanLoop` takes them over."""
+
+    def __init__(self):
+        super().__init__()
+        self.served_by_executor = True
+
+    def can_execute(self, entity) -> bool:
+        return self.served_by_executor
+
+
+class LeanLoop:
+    """Serve ``group``'s subscriptions and timers of ``node`` from one wait set, and
+    ``executor`` (which spins ``node`` and possibly others) between them.
+
+    ``handlers`` maps each subscription to the function called with each raw message
+    (default: the subscription's own callback)."""
+
+    def __init__(self, node: Node, group: LeanGroup, executor: Executor, *,
+                 handlers: dict[Subscription, Callable[[bytes], None]] | None = None,
+                 housekeeping_s: float = HOUSEKEEPING_S):
+        self.node = node
+        self.group = group
+        self.executor = executor
+        self.housekeeping_s = float(housekeeping_s)
+        handlers = handlers or {}
+        self._subs = [(s, handlers.get(s, s.callback)) for s in node.subscriptions
+                      if s.callback_group is group]
+        for sub, _ in self._subs:
+            if not sub.raw:
+                raise ValueError(f"{sub.topic_name}: a lean subscription must be raw")
+        self._timers = [t for t in node.timers if t.callback_group is group]
+        self.messages = 0           # messages taken by the loop
+        self.housekeeping = 0       # executor services
+
+    def run(self, stop: Callable[[], bool] = lambda: False) -> None:
+        """Until ``stop()`` is true or the context is shut down (SIGINT included)."""
+        context = self.node.context
+        subs, timers = self._subs, self._timers
+        sigint = SignalHandlerGuardCondition(context=context)
+        wait_set = _rclpy.WaitSet(len(subs), 1, len(timers), 0, 0, 0, context.handle)
+        ready_of = wait_set.get_ready_entities
+        self.group.served_by_executor = False
+        try:
+            next_housekeeping = time.monotonic()
+            while not stop() and context.ok():
+                now = time.monotonic()
+                if now >= next_housekeeping:
+                    self._serve_executor()
+                    next_housekeeping = now + self.housekeeping_s
+                    if stop() or not context.ok():
+                        break
+                wait_set.clear_entities()
+                for sub, _ in subs:
+                    wait_set.add_subscription(sub.handle)
+                for tmr in timers:
+                    wait_set.add_timer(tmr.handle)
+                wait_set.add_guard_condition(sigint.handle)
+                wait_set.wait(max(0, int((next_housekeeping - now) * 1e9)))
+                if subs:
+                    ready = ready_of("subscription")
+                    if ready:
+                        self._take(ready)
+                if timers:
+                    ready = ready_of("timer")
+                    for tmr in timers:
+                        if tmr.handle.pointer in ready:
+                            tmr.handle.call_timer()
+                            tmr.callback()
+        finally:
+            self.group.served_by_executor = True
+            sigint.destroy()
+
+    def _take(self, ready) -> None:
+        for sub, handler in self._subs:
+            handle = sub.handle
+            if handle.pointer not in ready:
+                continue
+            take, msg_type = handle.take_message, sub.msg_type
+            while True:
+                msg = take(msg_type, True)
+                if msg is None:
+                    break
+                self.messages += 1
+                handler(msg[0])
+
+    def _serve_executor(self) -> None:
+        self.housekeeping += 1
+        for _ in range(HOUSEKEEPING_SPINS):
+            self.executor.spin_once(timeout_sec=0)
+

@@ -1,0 +1,86 @@
+"""The lean loop: per-step subscriptions served outside the executor, everything else by it.
+
+Without a loop the per-step entities are ordinary (an executor delivers raw CDR bytes); while
+a loop runs, the executor never takes their messages, and parameter services and timers of
+the same node are still served."""
+from __future__ import annotations
+
+import pytest
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+
+from mrr_ftc_nodes.lean_loop import LeanGroup, LeanLoop
+from test.rosutil import domain_for, ros_context, spin_until
+
+
+def _nodes(executor):
+    context = executor.context
+    owner = Node("owner", context=context)
+    peer = Node("peer", context=context)
+    owner.declare_parameter("x", 1.0)
+    group = LeanGroup()
+    got, wrong = [], []
+    sub = owner.create_subscription(JointState, "encoder", got.append, 64,
+                                    callback_group=group, raw=True)
+    other = owner.create_subscription(JointState, "other", wrong.append, 64)
+    ticks = []
+    owner.create_timer(0.005, lambda: ticks.append(1))
+    pub = peer.create_publisher(JointState, "encoder", 64)
+    for node in (owner, peer):
+        executor.add_node(node)
+    assert spin_until(executor, lambda: pub.get_subscription_count() == 1
+                      and sub.handle.get_publisher_count() == 1)
+    return owner, peer, group, sub, pub, got, ticks, other
+
+
+def test_without_a_loop_the_executor_delivers_raw_bytes(monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(61)))
+    with ros_context() as (_context, executor):
+        owner, peer, _group, _sub, pub, got, _ticks, _other = _nodes(executor)
+        msg = JointState(name=["m1"], position=[0.25])
+        pub.publish(serialize_message(msg))
+        assert spin_until(executor, lambda: got)
+        assert isinstance(got[0], bytes)
+        assert deserialize_message(got[0], JointState).position.tolist() == [0.25]
+        owner.destroy_node()
+        peer.destroy_node()
+
+
+def test_loop_takes_the_per_step_messages_and_the_executor_serves_the_rest(monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(62)))
+    with ros_context() as (_context, executor):
+        owner, peer, group, sub, pub, got, ticks, _other = _nodes(executor)
+        client = peer.create_client(SetParameters, "/owner/set_parameters")
+        assert spin_until(executor, client.service_is_ready)
+        future = client.call_async(SetParameters.Request(parameters=[ParameterMsg(
+            name="x", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                           double_value=2.0))]))
+        for k in range(20):
+            pub.publish(serialize_message(JointState(name=["m1"], position=[float(k)])))
+        taken = []
+        loop = LeanLoop(owner, group, executor, handlers={sub: taken.append})
+        loop.run(stop=lambda: future.done() and len(taken) == 20 and len(ticks) >= 2)
+        assert future.result().results[0].successful
+        assert owner.get_parameter("x").value == 2.0
+        assert [deserialize_message(b, JointState).position[0] for b in taken] == \
+            [float(k) for k in range(20)]
+        assert got == []                       # the executor never took one
+        assert loop.messages == 20 and loop.housekeeping >= 1
+        assert group.served_by_executor        # handed back after the loop
+        owner.destroy_node()
+        peer.destroy_node()
+
+
+def test_a_subscription_taking_message_objects_is_refused(monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(63)))
+    with ros_context() as (context, executor):
+        node = Node("owner", context=context)
+        group = LeanGroup()
+        node.create_subscription(JointState, "encoder", lambda m: None, 1, callback_group=group)
+        with pytest.raises(ValueError, match="encoder: a lean subscription must be raw"):
+            LeanLoop(node, group, executor)
+        node.destroy_node()
