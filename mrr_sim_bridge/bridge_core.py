@@ -70,6 +70,11 @@ SUSPECT_GRACE_S = 0.1  # a suspect (see BridgeCore.set_live) must answer within 
 # their command writers before those have matched its reader, and a step-0 command reaches
 # it only once they have (COMMAND_QOS keeps it for that), measured up to about 1 s here.
 FIRST_STEP_TIMEOUT_S = 5.0
+# Policy 'detach': a lost module is braked at once and removed only once its node has left
+# the graph or this long has passed without it coming back: a node that stalled past its
+# liveliness lease (it is not dead) is released instead of losing its hardware.
+DETACH_GRACE_S = 1.0
+DETACH_PENDING = "brake (detach pending)"
 
 
 class BridgeCore:
@@ -85,12 +90,15 @@ class BridgeCore:
     duration : simulated seconds, 0 = scenario.duration; steps k = 0 .. round(d rate)
         as in runner.run.
     record : keep per-step samples and applied commands (:attr:`history`, :meth:`recorder`).
-    plant_factory : builds the initial plant (default runner.build_plant).
+    plant_factory : builds the initial plant (default closed_loop.build_plant).
+    detach_grace : policy 'detach': how long a lost module stays braked before it is removed,
+        unless its node left the graph first (:meth:`set_gone`) [s, wall clock]; 0 = at once.
     """
 
     def __init__(self, scenario: Scenario, *, mode: str = "lockstep", policy: str = "brake",
                  step_timeout: float = 0.5, duration: float = 0.0, record: bool = False,
-                 plant_factory: Callable[[Scenario], ChainPlant] | None = None):
+                 plant_factory: Callable[[Scenario], ChainPlant] | None = None,
+                 detach_grace: float = DETACH_GRACE_S):
         if mode not in MODES:
             raise ValueError(f"mode: must be one of {', '.join(MODES)}, got {mode!r}")
         if policy not in POLICIES:
@@ -100,6 +108,11 @@ class BridgeCore:
             raise ValueError(f"step_timeout: must be > 0 s, got {step_timeout!r}")
         if not (math.isfinite(duration) and duration >= 0.0):
             raise ValueError(f"duration: must be >= 0 s, got {duration!r}")
+        if not (math.isfinite(detach_grace) and detach_grace >= 0.0):
+            raise ValueError(f"detach_grace: must be >= 0 s, got {detach_grace!r}")
+        self.detach_grace = float(detach_grace)
+        self.gone: set[str] = set()                      # nodes known to have left the graph
+        self._detach_due: dict[str, float] = {}          # detach: removed at this wall time
         self.scenario = scenario
         self.mode = mode
         self.policy = policy
@@ -205,6 +218,11 @@ class BridgeCore:
             self._cmd[name] = 0.0
             self._cmd_key[name] = -1
         return rec
+
+    def set_gone(self, name: str, gone: bool) -> None:
+        """Module ``name``'s node has left the ROS graph (True) or is in it (False): a lost
+        module whose node is gone is detached without waiting for the grace."""
+        (self.gone.add if gone else self.gone.discard)(name)
 
     @property
     def suspects(self) -> frozenset[str]:
@@ -383,14 +401,14 @@ class BridgeCore:
         timeout = self.step_timeout if self.k else max(self.step_timeout, FIRST_STEP_TIMEOUT_S)
         return self.phase is Phase.AWAITING and now - self.step_wall >= timeout
 
-    def finish_step(self) -> None:
+    def finish_step(self, now: float | None = None) -> None:
         """Count misses, apply the policy to modules not live, apply commands, advance."""
         if self.phase is not Phase.AWAITING:
             raise RuntimeError(f"finish_step in phase {self.phase.value}")
         for name in self._awaiting:
             self.counters[name].missed += 1                 # it holds its last command
         self._awaiting = set()
-        self._apply_policies()
+        self._apply_policies(time.monotonic() if now is None else now)
         commands: list[float] = []
         if self.plant is not None:
             live, probation = self.live, self.probation
@@ -416,10 +434,12 @@ class BridgeCore:
 
     # ------------------------------------------------------------------ policies
     def _pending_record(self, name: str, kind: str) -> Reconfiguration | None:
-        """The module's latest record if it is of ``kind`` and not acted upon yet."""
+        """The module's latest record if it is of ``kind`` and not acted upon yet (or only
+        braked while a detach is pending)."""
         for rec in reversed(self.reconfigurations):
             if rec.module == name:
-                return rec if rec.kind == kind and rec.action == "pending" else None
+                return rec if rec.kind == kind and rec.action in ("pending", DETACH_PENDING) \
+                    else None
         return None
 
     def _note(self, name: str, kind: str, action: str) -> None:
@@ -430,17 +450,27 @@ class BridgeCore:
             self.reconfigurations.append(rec)
         rec.action, rec.applied_step = action, self.k
 
-    def _apply_policies(self) -> None:
-        """Modules in the plant whose node is not live get the policy (once)."""
+    def _apply_policies(self, now: float) -> None:
+        """Modules in the plant whose node is not live get the policy (once; 'detach': braked
+        first, removed after the grace or once the node left the graph)."""
         if self.plant is None:
             return
         for i, name in enumerate(self.plant_names):
-            if (name in self.live and name not in self.probation) \
-                    or name in self._policy_applied:
+            if name in self.live and name not in self.probation:
                 continue
             if self.policy == "detach":
-                self._truncate(i)
-                return
+                due = self._detach_due.get(name)
+                if due is None and self.detach_grace > 0.0 and name not in self.gone:
+                    self._detach_due[name] = now + self.detach_grace
+                    self.plant.set_joint_locked(i, True)
+                    self._policy_applied[name] = "brake"
+                    self._note(name, "absent", DETACH_PENDING)
+                elif due is None or now >= due or name in self.gone:
+                    self._truncate(i)
+                    return
+                continue
+            if name in self._policy_applied:
+                continue
             if self.policy == "brake":
                 self.plant.set_joint_locked(i, True)
             self._policy_applied[name] = self.policy
@@ -450,6 +480,7 @@ class BridgeCore:
         attach = self.live - self.probation
         for name in list(self._policy_applied):
             if name in attach:
+                self._detach_due.pop(name, None)
                 if self._policy_applied.pop(name) == "brake":
                     self.plant.set_joint_locked(self.plant_names.index(name), False)
                 self._note(name, "live", "release")
@@ -469,6 +500,7 @@ class BridgeCore:
             else:
                 self._note(name, "detached" if name != removed[0] else "absent", action)
             self._policy_applied.pop(name, None)
+            self._detach_due.pop(name, None)
             self._awaiting.discard(name)
         self.detached.extend(removed)
         if index == 0:

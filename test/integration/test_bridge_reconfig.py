@@ -175,7 +175,11 @@ def test_sigkill_with_detach_removes_the_module_and_the_links_above(monkeypatch,
         if latest(core, "m1", "lost", t_kill):
             pytest.xfail("known limit (README, failure handling): the kill stalled m1 past its "
                          "200 ms lease, so the bridge detached it too")
-        assert ros.spin_until(lambda: core.k > k_notice + 200, timeout=5.0)
+        # braked at once, removed after the detach grace (the node is dead, not stalled)
+        assert latest(core, "m2", "lost", t_kill).action in ("pending",
+                                                             "brake (detach pending)")
+        assert ros.spin_until(lambda: core.detached and core.k > k_notice + 200,
+                              timeout=5.0 + core.detach_grace)
         assert core.plant_names == ["m1"] and core.detached == ["m2", "m3"]
         assert core.plant.n == 1 and core.plant.payload_mass == 0.0
         assert latest(core, "m2", "lost", t_kill).action == "detach"

@@ -316,7 +316,8 @@ def test_limp_gives_zero_torque_and_leaves_the_joint_free():
 
 def test_detach_rebuilds_the_chain_without_the_module_and_the_links_above():
     core = make_core(scen(0.5, payload_mass=1.5, events=[
-        {"t": 0.001, "module": "m1", "actuator_effectiveness": 0.7}]), policy="detach")
+        {"t": 0.001, "module": "m1", "actuator_effectiveness": 0.7}]), policy="detach",
+        detach_grace=0.0)
     for _ in range(20):
         answer(core, core.begin_step(now=0.0))
         core.finish_step()
@@ -348,8 +349,47 @@ def test_detach_rebuilds_the_chain_without_the_module_and_the_links_above():
     assert core.phase is Phase.DONE
 
 
+def test_detach_brakes_first_and_removes_only_after_the_grace_or_once_the_node_left():
+    core = make_core(policy="detach", detach_grace=1.0)
+    answer(core, core.begin_step(now=0.0))
+    core.finish_step(now=0.0)
+    step = core.begin_step(now=0.0)
+    answer(core, step, only={"m1", "m3"})
+    lost = lose(core, "m2")
+    core.finish_step(now=10.0)
+    assert core.plant_names == ["m1", "m2", "m3"] and core.detached == []
+    assert core.locked == {"m1": False, "m2": True, "m3": False}
+    assert lost.action == "brake (detach pending)"
+    # back within the grace (a stalled node, not a dead one): released, hardware kept
+    core.set_live("m2", True, now=10.5)
+    answer(core, core.begin_step(now=10.5))         # on probation: its command proves it
+    core.finish_step(now=10.5)
+    answer(core, core.begin_step(now=10.6))
+    core.finish_step(now=10.6)
+    assert core.locked == {"m1": False, "m2": False, "m3": False}
+    assert core.reconfigurations[-1].action == "release" and core.detached == []
+    # lost again, silent past the grace: removed with the links above
+    answer(core, core.begin_step(now=11.0), only={"m1", "m3"})
+    again = lose(core, "m2", now=11.0)
+    core.finish_step(now=11.0)
+    assert core.detached == []
+    answer(core, core.begin_step(now=11.9), only={"m1"})
+    core.finish_step(now=11.9)
+    assert core.detached == []
+    answer(core, core.begin_step(now=12.0), only={"m1"})
+    core.finish_step(now=12.0)
+    assert core.detached == ["m2", "m3"] and again.action == "detach"
+    # a node known to have left the graph is removed at once
+    other = make_core(policy="detach", detach_grace=5.0)
+    answer(other, other.begin_step(now=0.0), only={"m1", "m2"})
+    lose(other, "m3")
+    other.set_gone("m3", True)
+    other.finish_step(now=0.1)
+    assert other.detached == ["m3"]
+
+
 def test_detaching_the_base_module_leaves_no_plant_and_time_runs_on():
-    core = make_core(policy="detach")
+    core = make_core(policy="detach", detach_grace=0.0)
     core.begin_step(now=0.0)
     lose(core, "m1")
     core.finish_step()
