@@ -38,7 +38,7 @@ def _nodes(executor):
 
 
 def test_without_a_loop_the_executor_delivers_raw_bytes(monkeypatch):
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(61)))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(70)))
     with ros_context() as (_context, executor):
         owner, peer, _group, _sub, pub, got, _ticks, _other = _nodes(executor)
         msg = JointState(name=["m1"], position=[0.25])
@@ -51,7 +51,7 @@ def test_without_a_loop_the_executor_delivers_raw_bytes(monkeypatch):
 
 
 def test_loop_takes_the_per_step_messages_and_the_executor_serves_the_rest(monkeypatch):
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(62)))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(71)))
     with ros_context() as (_context, executor):
         owner, peer, group, sub, pub, got, ticks, _other = _nodes(executor)
         client = peer.create_client(SetParameters, "/owner/set_parameters")
@@ -76,7 +76,7 @@ def test_loop_takes_the_per_step_messages_and_the_executor_serves_the_rest(monke
 
 
 def test_a_subscription_taking_message_objects_is_refused(monkeypatch):
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(63)))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(72)))
     with ros_context() as (context, executor):
         node = Node("owner", context=context)
         group = LeanGroup()
