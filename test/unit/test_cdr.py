@@ -216,6 +216,24 @@ def test_joint_state_template_patched_repeatedly_equals_serialize_message(data):
         assert same_js(js_data(deserialize_message(packed, JointState)), d)
 
 
+def test_layout_decoders_take_the_fast_path_for_their_layout(monkeypatch):
+    def no_fallback(_data):
+        raise AssertionError("fell back to the general decoder")
+
+    layouts = [((1, 1, 0), ((0.5,), (0.25,))), ((0, 0, 1), ((), (), (3.0,))),
+               ((8, 0, 0), ((1.0,) * 8,)), ((0, 0, 0), ())]
+    payloads = [(cdr.JointStateTemplate("m1", ["m1"], *counts).pack(1, 2, *values),
+                 cdr.JointStateDecoder("m1", ["m1"], *counts)) for counts, values in layouts]
+    wrench = cdr.WrenchStampedTemplate("m1").pack(1, 2, tz=4.0)
+    expected = [cdr.decode_joint_state(p) for p, _ in payloads] + \
+        [cdr.decode_wrench_stamped(wrench)]
+    monkeypatch.setattr(cdr, "decode_joint_state", no_fallback)
+    monkeypatch.setattr(cdr, "decode_wrench_stamped", no_fallback)
+    got = [decoder.decode(p) for p, decoder in payloads] + \
+        [cdr.WrenchStampedDecoder("m1").decode(wrench)]
+    assert got == expected
+
+
 def test_project_messages_match_the_protocol_builders():
     """The per-step layouts of mrr_ftc_nodes.protocol, as the lead will wire them."""
     enc = cdr.JointStateTemplate("m1", ["m1"], n_position=1, n_velocity=1)
