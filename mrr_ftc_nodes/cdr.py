@@ -1,6 +1,7 @@
 """CDR for the per-step messages without rclpy: ``sensor_msgs/JointState`` and
 ``geometry_msgs/WrenchStamped``, written byte for byte as ``rclpy.serialization`` writes them
-and read back into plain Python values. Only ``struct`` is used; no ROS import.
+(padding as zeros where Fast CDR leaves it uninitialised) and read back into plain Python
+values. Only ``struct`` is used; no ROS import.
 
 Specification
 -------------
@@ -9,7 +10,10 @@ representation the ROS 2 rmw layers (rmw_fastrtps via Fast CDR, rmw_cyclonedds) 
 payloads and that ``serialize_message`` returns.
 
 - Encapsulation header (4 bytes): representation identifier ``00 01`` (CDR_LE), then two
-  option bytes, written ``00 00`` and ignored when read (XTypes 1.3 7.6.3.1.2).
+  option bytes whose low two bits count padding bytes after the data (XTypes 1.3
+  7.6.3.1.2). Both types end on a 4-byte boundary (a uint32 or float64 comes last), so
+  there is none: written ``00 00``. The reader finds the end from the fields and ignores the
+  options and whatever follows.
 - Every primitive is aligned to its own size (int32/uint32 to 4, float64 to 8), counted from
   the first byte after the header (so a float64 sits at an absolute offset = 4 mod 8).
   Padding is written as zero and ignored when read: Fast CDR leaves it uninitialised, and so
@@ -51,8 +55,10 @@ Publishing and taking
 a ``bytearray`` or ``memoryview`` is refused with ``TypeError`` (rclpy 7.1.6 tests
 ``isinstance(msg, bytes)``), which is why the templates return a ``bytes`` copy of their
 buffer. ``subscription.handle.take_message(msg_type, True)`` returns ``(bytes, info)`` or
-``None``: the payload as it came off the wire, exactly the message length, which the decoders
-read. A subscriber of the ordinary kind gets a template's bytes as a normal message.
+``None``: the payload as it came off the wire (the published bytes unchanged; for a message
+object, exactly the message length), which the decoders read. A subscriber of the ordinary
+kind gets a template's bytes as a normal message; bytes it cannot deserialize it drops
+without an error (seen with a 5-byte payload), so only a raw reader can count them.
 
 Reading
 -------
@@ -93,8 +99,8 @@ _F64_CACHE_MAX = 256
 _REPRESENTATIONS = {
     b"\x00\x00": "CDR_BE (big-endian XCDR1)",
     b"\x00\x02": "PL_CDR_BE", b"\x00\x03": "PL_CDR_LE",
-    b"\x00\x06": "CDR2_BE", b"\x00\x07": "CDR2_LE", b"\x00\x08": "PL_CDR2_BE",
-    b"\x00\x09": "PL_CDR2_LE", b"\x00\x0a": "D_CDR2_BE", b"\x00\x0b": "D_CDR2_LE",
+    b"\x00\x06": "CDR2_BE", b"\x00\x07": "CDR2_LE", b"\x00\x08": "D_CDR2_BE",
+    b"\x00\x09": "D_CDR2_LE", b"\x00\x0a": "PL_CDR2_BE", b"\x00\x0b": "PL_CDR2_LE",
 }
 
 

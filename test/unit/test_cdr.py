@@ -4,7 +4,7 @@ Bytes are compared with the padding masked: Fast CDR leaves padding bytes uninit
 serialize_message returns a buffer as long as Fast DDS's size estimate, whose tail is
 uninitialised too (seen: pointer-like bytes after the message). The padding positions come
 from `_padding`, a restatement of the alignment rules independent of the codec. Floats are
-compared bit for bit (NaN payloads, -0.0).
+compared bit for bit (NaN payloads, including a signalling one, survive rclpy; -0.0).
 """
 from __future__ import annotations
 
@@ -158,6 +158,8 @@ EDGE_JS = [
     JointStateData(INT32[1], 999_999_999, "x" * 300, tuple("abcdefg"), (math.nan,),
                    (math.inf, -math.inf), (-0.0, 5e-324, -1.7976931348623157e308)),
     JointStateData(-1, 2**32 - 1, "ü€😀", ("名前", "", "a" * 40), (1.0,) * 9, (), (2.0,)),
+    JointStateData(5, 6, "nan", (), tuple(struct.unpack("<3d", struct.pack(
+        "<3Q", 0x7FF0000000000001, 0xFFF8000000000ABC, 0x8000000000000000)))),
 ]
 
 # ------------------------------------------------------------------------------ JointState
@@ -169,6 +171,7 @@ EDGE_JS = [
 @example(EDGE_JS[1])
 @example(EDGE_JS[2])
 @example(EDGE_JS[3])
+@example(EDGE_JS[4])
 def test_joint_state_encode_equals_serialize_message_and_reads_back(d):
     ours = cdr.encode_joint_state(*d)
     assert_same_bytes(ours, serialize_message(js_msg(d)))
@@ -179,6 +182,7 @@ def test_joint_state_encode_equals_serialize_message_and_reads_back(d):
 @given(joint_states)
 @example(EDGE_JS[2])
 @example(EDGE_JS[3])
+@example(EDGE_JS[4])
 def test_joint_state_decode_reads_serialize_message(d):
     oracle = serialize_message(js_msg(d))            # with its uninitialised tail
     decoded = cdr.decode_joint_state(oracle)
