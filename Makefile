@@ -21,8 +21,10 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip>=23.2"
 
+# build/ emptied first: setuptools installs whatever an earlier layout left in build/lib.
 $(STAMP): $(BIN)/python $(SOURCES)
 	$(BIN)/pip install --quiet -r requirements.txt
+	rm -rf build
 	$(BIN)/pip install --quiet --no-deps --force-reinstall .
 	touch $@
 

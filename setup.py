@@ -39,7 +39,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "mrr = mrr_ftc_nodes.cli:main",
+            "mrr = mrr_sim_bridge.tools.cli:main",
             "joint_module = mrr_ftc_nodes.joint_module_node:main",
             "sim_bridge = mrr_sim_bridge.bridge_node:main",
         ],

@@ -3,8 +3,8 @@
     .venv/bin/python bench/bench_soak.py [--minutes 60] [--rate 100] [--out results/soak]
 
 Prints steps, steps/s, missed steps, fault events, each process's resident memory after the
-warm-up, at the end and its growth (see mrr_ftc_nodes/soak.py for the definitions), and the
-tracking error over the run; writes soak.json and the processes' logs into --out. A rate
+warm-up, at the end and its growth (see mrr_sim_bridge/tools/soak.py for the definitions),
+and the tracking error over the run; writes soak.json and the processes' logs into --out. A rate
 other than 100 Hz needs thresholds calibrated for it (``--thresholds``, written by
 ``mrr calibrate paper_sec5 --set control_rate=R --out FILE``). Figures, not assertions.
 """
@@ -15,8 +15,8 @@ import os
 import signal
 from pathlib import Path
 
-from mrr_ftc_nodes.cli import resolve_config
-from mrr_ftc_nodes.soak import default_plan, format_figures, run_soak
+from mrr_sim_bridge.tools.cli import resolve_config
+from mrr_sim_bridge.tools.soak import default_plan, format_figures, run_soak
 
 
 def main():

@@ -120,7 +120,7 @@ QUICK = Matrix(severities=(0.8, 0.4), repeats={"sec5": 1, "sec6": 1}, after_onse
 # --------------------------------------------------------------------------- scenarios
 def base_raw(setup: Setup) -> dict:
     """The set-up's scenario file without its faults and threshold file."""
-    from mrr_ftc_nodes.cli import resolve_config
+    from mrr_sim_bridge.tools.cli import resolve_config
 
     raw = scenario_mod.load_raw(resolve_config(setup.scenario))
     raw = calibration.fault_free(raw)

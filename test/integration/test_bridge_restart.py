@@ -18,10 +18,10 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from mrr_ftc_nodes import protocol
-from mrr_ftc_nodes.demo import _stop, module_command
 from mrr_ftc_nodes.joint_module_node import JointModuleNode
 from mrr_sim_bridge import scenario
 from mrr_sim_bridge.bridge_node import BridgeNode
+from mrr_sim_bridge.tools.demo import _stop, module_command
 from test.integration.test_lockstep_determinism import flat_parameters
 from test.rosutil import domain_for, ros_context, spin_until
 

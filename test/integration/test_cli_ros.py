@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def run_cli(ex, *args):
     """Run `mrr ARGS` while this process spins the bridge; (exit status, stdout, stderr)."""
-    proc = subprocess.Popen([sys.executable, "-m", "mrr_ftc_nodes.cli", *args],
+    proc = subprocess.Popen([sys.executable, "-m", "mrr_sim_bridge.tools.cli", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert spin_until(ex, lambda: proc.poll() is not None, timeout=60.0), "mrr did not end"
     out, err = proc.communicate()

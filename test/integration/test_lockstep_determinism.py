@@ -15,9 +15,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from mrr_ftc_nodes.joint_module_node import JointModuleNode
-from mrr_ftc_nodes.recorder import StepRecorder
 from mrr_sim_bridge import runner, scenario
 from mrr_sim_bridge.bridge_node import BridgeNode
+from mrr_sim_bridge.tools.step_recorder import StepRecorder
 from test.rosutil import domain_for, ros_context, spin_until
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -9,7 +9,7 @@ measured over 10 minutes (at most 0.07 MiB; README, "Failure handling") and belo
 per-step leak of 100 bytes (6 MB over the 60,000 steps) would add, so such a leak fails.
 bench/bench_soak.py runs longer.
 """
-from mrr_ftc_nodes.soak import default_plan, format_figures, run_soak
+from mrr_sim_bridge.tools.soak import default_plan, format_figures, run_soak
 from test.rosutil import domain_for
 
 MEMORY_GROWTH_BOUND = 4 * 1024 * 1024       # bytes per process over the run

@@ -9,8 +9,8 @@ import json
 
 import pytest
 
-from mrr_ftc_nodes import cli
 from mrr_sim_bridge import campaign
+from mrr_sim_bridge.tools import cli
 
 SMALL = campaign.Matrix(
     setups=("sec5",), rates=(1000.0,), controllers=("ours", "computed_torque"),

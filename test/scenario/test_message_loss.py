@@ -8,8 +8,8 @@ later than without loss. bench/bench_loss.py sweeps the loss level.
 import numpy as np
 import pytest
 
-from mrr_ftc_nodes.cli import _load_scenario_raw
 from mrr_sim_bridge import runner, scenario
+from mrr_sim_bridge.tools.cli import _load_scenario_raw
 
 LOSS = 0.05
 

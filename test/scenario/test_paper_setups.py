@@ -9,8 +9,8 @@ tracking <= 20 mrad. These are behaviour, measured on the simulated closed loop.
 """
 import pytest
 
-from mrr_ftc_nodes.cli import _load_scenario_raw
 from mrr_sim_bridge import runner, scenario
+from mrr_sim_bridge.tools.cli import _load_scenario_raw
 
 
 def run(name, *overrides):

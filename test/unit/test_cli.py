@@ -1,8 +1,8 @@
 """The mrr command: user errors are one line and exit status 2, overrides work."""
 import pytest
 
-from mrr_ftc_nodes import cli
 from mrr_ftc_nodes.core.params import ConfigError
+from mrr_sim_bridge.tools import cli
 
 
 def test_missing_file_is_a_one_line_error(tmp_path, capsys):

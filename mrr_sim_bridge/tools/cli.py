@@ -195,26 +195,26 @@ def _with_node(fn):
 
 
 def cmd_topic(args, _ros_args) -> int:
-    from mrr_ftc_nodes import tools
+    from mrr_sim_bridge.tools import ros_graph
 
     def run(node):
         if args.action == "list":
-            for line in tools.topic_list(node, args.wait, with_types=args.show_types):
+            for line in ros_graph.topic_list(node, args.wait, with_types=args.show_types):
                 print(line)
             return 0
         if not args.topic:
             raise ConfigError("topic echo: give a TOPIC, e.g. /mrr/m1/fault")
-        tools.echo(node, args.topic, args.count, wait=max(args.wait, 10.0))
+        ros_graph.echo(node, args.topic, args.count, wait=max(args.wait, 10.0))
         return 0
 
     return _with_node(run)
 
 
 def cmd_node(args, _ros_args) -> int:
-    from mrr_ftc_nodes import tools
+    from mrr_sim_bridge.tools import ros_graph
 
     def run(node):
-        for name in tools.node_list(node, args.wait):
+        for name in ros_graph.node_list(node, args.wait):
             print(name)
         return 0
 
@@ -222,10 +222,10 @@ def cmd_node(args, _ros_args) -> int:
 
 
 def _set_bridge(values: dict) -> int:
-    from mrr_ftc_nodes import tools
+    from mrr_sim_bridge.tools import ros_graph
 
     def run(node):
-        results = tools.set_parameters(node, BRIDGE_NODE, values)
+        results = ros_graph.set_parameters(node, BRIDGE_NODE, values)
         failed = [(name, r.reason) for name, r in zip(values, results, strict=True)
                   if not r.successful]
         for name, reason in failed:
@@ -256,7 +256,7 @@ def cmd_demo(args) -> int:
         ns = argparse.Namespace(file="paper_sec5", out=args.out, set=[], quiet=False,
                                 no_plots=False, csv_rate=200.0)
         return cmd_scenario(ns)
-    from mrr_ftc_nodes import demo
+    from mrr_sim_bridge.tools import demo
 
     thresholds = {1000.0: "paper_sec5.thresholds.yaml", 500.0: "paper_sec5_500hz.thresholds.yaml"}
     plan = demo.DemoPlan(scenario=resolve_config("paper_sec5").resolve(),

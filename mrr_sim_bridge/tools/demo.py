@@ -36,10 +36,10 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool
 
 from mrr_ftc_nodes import protocol
-from mrr_ftc_nodes.recorder import StepRecorder
-from mrr_ftc_nodes.tools import message_to_yaml
 from mrr_sim_bridge import report, runner
 from mrr_sim_bridge import scenario as scenario_mod
+from mrr_sim_bridge.tools.ros_graph import message_to_yaml
+from mrr_sim_bridge.tools.step_recorder import StepRecorder
 
 
 @dataclass

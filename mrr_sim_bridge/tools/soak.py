@@ -27,9 +27,15 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mrr_ftc_nodes.cli import apply_overrides
-from mrr_ftc_nodes.demo import _stop, fresh_run_folders, module_command, ros_env, write_inputs
 from mrr_sim_bridge import scenario as scenario_mod
+from mrr_sim_bridge.tools.cli import apply_overrides
+from mrr_sim_bridge.tools.demo import (
+    _stop,
+    fresh_run_folders,
+    module_command,
+    ros_env,
+    write_inputs,
+)
 
 LOW_RATE_OVERRIDES = ("modules.*.controller.lam=50",)   # lambda dt = 0.5 at 100 Hz
 
@@ -201,7 +207,7 @@ def format_figures(result: SoakResult) -> str:
 
 def default_plan(**changes) -> SoakPlan:
     """Section V with the thresholds calibrated for 100 Hz; ``changes`` override fields."""
-    from mrr_ftc_nodes.cli import resolve_config
+    from mrr_sim_bridge.tools.cli import resolve_config
 
     fields = {"scenario": resolve_config("paper_sec5"),
               "thresholds_file": resolve_config("paper_sec5_100hz.thresholds.yaml"),
