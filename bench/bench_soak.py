@@ -15,7 +15,7 @@ import os
 import signal
 from pathlib import Path
 
-from mrr_sim_bridge.tools.cli import resolve_config
+from mrr_sim_bridge.scenario_files import resolve_config
 from mrr_sim_bridge.tools.soak import default_plan, format_figures, run_soak
 
 

@@ -4,17 +4,22 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+try:
+    from ament_index_python.packages import get_package_share_directory
+except ImportError:             # not a ROS install: the source tree's files are used
+    get_package_share_directory = None
+
 DDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
 
 def package_share() -> Path:
     """share/mrr_ftc of the installed package, or the source tree when run from it."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return Path(get_package_share_directory("mrr_ftc"))
-    except (ImportError, LookupError, OSError, ValueError):
-        return Path(__file__).resolve().parent.parent
+    if get_package_share_directory is not None:
+        try:
+            return Path(get_package_share_directory("mrr_ftc"))
+        except (LookupError, OSError, ValueError):
+            pass
+    return Path(__file__).resolve().parent.parent
 
 
 def configure_dds() -> str | None:

@@ -54,6 +54,7 @@ import numpy as np
 from mrr_sim_bridge import baselines, calibration
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.report import save_figure
+from mrr_sim_bridge.scenario_files import resolve_config
 
 DETECTORS = baselines.DETECTORS
 CONTROLLERS = baselines.CONTROLLERS
@@ -120,8 +121,6 @@ QUICK = Matrix(severities=(0.8, 0.4), repeats={"sec5": 1, "sec6": 1}, after_onse
 # --------------------------------------------------------------------------- scenarios
 def base_raw(setup: Setup) -> dict:
     """The set-up's scenario file without its faults and threshold file."""
-    from mrr_sim_bridge.tools.cli import resolve_config
-
     raw = scenario_mod.load_raw(resolve_config(setup.scenario))
     raw = calibration.fault_free(raw)
     raw.pop("evaluation", None)
@@ -343,7 +342,7 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
                                       "raw": raw, "cost": _cost(raw, ctrl)})
     bar = None
     if progress:
-        from tqdm import tqdm
+        from tqdm import tqdm  # noqa: PLC0415 (tqdm: loaded only for a progress bar)
 
         bar = tqdm(total=len(cal_specs) + len(eval_plan), desc="campaign", unit="run",
                    mininterval=0.5)
@@ -652,10 +651,10 @@ def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall:
 # --------------------------------------------------------------------------- plots
 def write_plots(runs: list[dict], summary: list[dict], matrix: Matrix, out: Path) -> list[Path]:
     """Latency distributions, false-alarm counts and tracking RMS per method (Agg PNGs)."""
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 (matplotlib is heavy: loaded only to plot)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 (matplotlib is heavy: loaded only to plot)
 
     cells = [(s, r) for s in matrix.setups for r in matrix.rates
              if any(x["setup"] == s and x["rate"] == r for x in runs)]

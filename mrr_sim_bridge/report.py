@@ -149,7 +149,7 @@ def write_timeseries(rec: Recorder, path: Path, every: int = 1) -> None:
 
 def save_figure(fig, path: Path) -> Path:
     """Lay out, write as PNG and close a matplotlib figure; return its path."""
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 (matplotlib is heavy: loaded only to plot)
 
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -160,10 +160,10 @@ def save_figure(fig, path: Path) -> Path:
 def write_plots(rec: Recorder, out: Path, thresholds: dict[str, float],
                 onsets: dict[str, list[float]], title: str) -> list[Path]:
     """Analogues of the paper's figures: tracking error, residual vs threshold, K_tau."""
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 (matplotlib is heavy: loaded only to plot)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 (matplotlib is heavy: loaded only to plot)
 
     t = rec.times
     paths = []

@@ -19,79 +19,22 @@ no traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
-import yaml
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
 
+from mrr_ftc_nodes import joint_module_node
 from mrr_ftc_nodes.core.params import ConfigError
-from mrr_ftc_nodes.share import configure_dds, package_share
+from mrr_ftc_nodes.share import configure_dds
+from mrr_sim_bridge import bridge_node, calibration, campaign, runner, scenario
+from mrr_sim_bridge.scenario_files import load_scenario_raw, resolve_config
+from mrr_sim_bridge.tools import demo, ros_graph
 
 BRIDGE_NODE = "/mrr/sim_bridge"
-
-
-
-def resolve_config(path: str) -> Path:
-    """A path as given, else relative to the package's config/ (``scenarios/paper_sec5.yaml``
-    or just ``paper_sec5``)."""
-    p = Path(path)
-    if p.exists():
-        return p
-    share = package_share() / "config"
-    for candidate in (share / path, share / "scenarios" / path,
-                      share / "scenarios" / f"{path}.yaml"):
-        if candidate.exists():
-            return candidate
-    raise ConfigError(f"{path}: no such file (also looked in {share}/scenarios)")
-
-
-def apply_overrides(raw: dict, assignments: list[str]) -> dict:
-    """``--set a.b=1`` and ``--set modules.*.detector.threshold=0.02`` on a scenario mapping;
-    ``--set key=null`` removes the field."""
-    for item in assignments:
-        key, sep, text = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--set {item}: expected KEY=VALUE")
-        value = yaml.safe_load(text)
-        parts = key.split(".")
-        targets = [raw]
-        for part in parts[:-1]:
-            nxt = []
-            for t in targets:
-                if isinstance(t, list):
-                    if part == "*":
-                        nxt.extend(t)
-                    elif part.isdigit() and int(part) < len(t):
-                        nxt.append(t[int(part)])
-                    else:
-                        raise ConfigError(f"--set {key}: no list item {part!r}")
-                elif isinstance(t, dict):
-                    nxt.append(t.setdefault(part, {}))
-                else:
-                    raise ConfigError(f"--set {key}: {part!r} is not a mapping")
-            targets = nxt
-        for t in targets:
-            if not isinstance(t, dict):
-                raise ConfigError(f"--set {key}: cannot set a field of a {type(t).__name__}")
-            if value is None:
-                t.pop(parts[-1], None)
-            else:
-                t[parts[-1]] = value
-    return raw
-
-
-def _load_scenario_raw(path: str, overrides: list[str]) -> dict:
-    from mrr_sim_bridge import scenario
-
-    file = resolve_config(path)
-    raw = apply_overrides(scenario.load_raw(file), overrides)
-    thresholds = raw.get("thresholds_file")
-    if isinstance(thresholds, str) and not Path(thresholds).is_absolute():
-        # given with --set: relative to the working folder if it is there, else to the scenario
-        here = Path(thresholds)
-        raw["thresholds_file"] = str(here.resolve() if here.exists()
-                                     else (file.parent / thresholds).resolve())
-    return raw
 
 
 def print_summary(metrics: dict, names, out=sys.stdout) -> None:
@@ -111,9 +54,7 @@ def print_summary(metrics: dict, names, out=sys.stdout) -> None:
 
 
 def cmd_scenario(args) -> int:
-    from mrr_sim_bridge import runner, scenario
-
-    scen = scenario.from_dict(_load_scenario_raw(args.file, args.set))
+    scen = scenario.from_dict(load_scenario_raw(args.file, args.set))
     result = runner.run(scen, Path(args.out), progress=not args.quiet, plots=not args.no_plots,
                         csv_rate=args.csv_rate)
     print(f"{scen.name}: {scen.duration:g} s at {scen.control_rate:g} Hz simulated in "
@@ -125,9 +66,7 @@ def cmd_scenario(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from mrr_sim_bridge import calibration
-
-    raw = _load_scenario_raw(args.file, args.set)
+    raw = load_scenario_raw(args.file, args.set)
     margin = calibration.DEFAULT_MARGIN if args.margin is None else args.margin
     record = calibration.calibrate(raw, margin=margin, seeds=args.seeds,
                                    payloads=tuple(args.payload), workers=args.workers)
@@ -142,9 +81,7 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_params(args) -> int:
-    from mrr_sim_bridge import scenario
-
-    scen = scenario.from_dict(_load_scenario_raw(args.file, args.set))
+    scen = scenario.from_dict(load_scenario_raw(args.file, args.set))
     text = scenario.params_file_text(scen, f"config/scenarios/{Path(args.file).name}")
     Path(args.out).write_text(text)
     print(f"wrote {args.out}")
@@ -152,8 +89,6 @@ def cmd_params(args) -> int:
 
 
 def cmd_module(args, ros_args) -> int:
-    from mrr_ftc_nodes import joint_module_node
-
     argv = ["--ros-args", "-p", f"module:={args.name}"]
     if args.params_file:
         argv += ["--params-file", str(resolve_config(args.params_file))]
@@ -163,8 +98,6 @@ def cmd_module(args, ros_args) -> int:
 
 
 def cmd_bridge(args, ros_args) -> int:
-    from mrr_sim_bridge import bridge_node
-
     argv = ["--ros-args", "-p", f"scenario:={resolve_config(args.scenario).resolve()}"]
     if args.mode:
         argv += ["-p", f"mode:={args.mode}"]
@@ -174,12 +107,6 @@ def cmd_bridge(args, ros_args) -> int:
 
 
 def _with_node(fn):
-    import os
-
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.node import Node
-
     rclpy.init()
     node = Node(f"mrr_cli_{os.getpid()}")
     try:
@@ -195,8 +122,6 @@ def _with_node(fn):
 
 
 def cmd_topic(args, _ros_args) -> int:
-    from mrr_sim_bridge.tools import ros_graph
-
     def run(node):
         if args.action == "list":
             for line in ros_graph.topic_list(node, args.wait, with_types=args.show_types):
@@ -211,8 +136,6 @@ def cmd_topic(args, _ros_args) -> int:
 
 
 def cmd_node(args, _ros_args) -> int:
-    from mrr_sim_bridge.tools import ros_graph
-
     def run(node):
         for name in ros_graph.node_list(node, args.wait):
             print(name)
@@ -222,8 +145,6 @@ def cmd_node(args, _ros_args) -> int:
 
 
 def _set_bridge(values: dict) -> int:
-    from mrr_sim_bridge.tools import ros_graph
-
     def run(node):
         results = ros_graph.set_parameters(node, BRIDGE_NODE, values)
         failed = [(name, r.reason) for name, r in zip(values, results, strict=True)
@@ -256,8 +177,6 @@ def cmd_demo(args) -> int:
         ns = argparse.Namespace(file="paper_sec5", out=args.out, set=[], quiet=False,
                                 no_plots=False, csv_rate=200.0)
         return cmd_scenario(ns)
-    from mrr_sim_bridge.tools import demo
-
     thresholds = {1000.0: "paper_sec5.thresholds.yaml", 500.0: "paper_sec5_500hz.thresholds.yaml"}
     plan = demo.DemoPlan(scenario=resolve_config("paper_sec5").resolve(),
                          thresholds_file=resolve_config(thresholds[args.rate]).resolve(),
@@ -276,8 +195,6 @@ def cmd_demo(args) -> int:
 
 
 def cmd_campaign(args) -> int:
-    from mrr_sim_bridge import campaign
-
     result = campaign.run_campaign(args.quick, Path(args.out), workers=args.workers)
     print(campaign.main_summary(result))
     for p in result.paths:

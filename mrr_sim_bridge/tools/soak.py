@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mrr_sim_bridge import scenario as scenario_mod
-from mrr_sim_bridge.tools.cli import apply_overrides
+from mrr_sim_bridge.scenario_files import apply_overrides, resolve_config
 from mrr_sim_bridge.tools.demo import (
     _stop,
     fresh_run_folders,
@@ -207,8 +207,6 @@ def format_figures(result: SoakResult) -> str:
 
 def default_plan(**changes) -> SoakPlan:
     """Section V with the thresholds calibrated for 100 Hz; ``changes`` override fields."""
-    from mrr_sim_bridge.tools.cli import resolve_config
-
     fields = {"scenario": resolve_config("paper_sec5"),
               "thresholds_file": resolve_config("paper_sec5_100hz.thresholds.yaml"),
               **changes}

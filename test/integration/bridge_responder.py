@@ -20,6 +20,7 @@ from sensor_msgs.msg import JointState
 
 from mrr_ftc_nodes import protocol
 from mrr_ftc_nodes.core.module import JointModuleCore
+from mrr_sim_bridge import runner, scenario
 
 
 class Responder(Node):
@@ -69,8 +70,6 @@ class Responder(Node):
 
 
 def main(argv: list[str]) -> int:
-    from mrr_sim_bridge import runner, scenario
-
     path, module = argv[1], argv[2]
     scen = scenario.load(path)
     core = runner.build_cores(scen)[scen.names.index(module)]

@@ -14,8 +14,9 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 
+from mrr_ftc_nodes import protocol
 from mrr_sim_bridge import report, runner, scenario
-from mrr_sim_bridge.bridge_core import Phase
+from mrr_sim_bridge.bridge_core import Phase, stamp_key_of
 from mrr_sim_bridge.bridge_node import BridgeNode
 from mrr_sim_bridge.bridge_params import PARAMETERS, runtime_parameters
 from test.integration.bridge_responder import Responder
@@ -182,9 +183,6 @@ def realtime_rate(ros):
 
 
 def test_core_stamp_keys_equal_the_protocol_ones():
-    from mrr_ftc_nodes import protocol
-    from mrr_sim_bridge.bridge_core import stamp_key_of
-
     dt = 1.0 / 1000.0
     for k in (0, 1, 7, 999, 6592, 59999, 60000, 3_600_000):
         assert stamp_key_of(k * dt) == protocol.stamp_key(protocol.to_stamp(k * dt))

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from ament_index_python.packages import get_package_share_directory
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE_FILES = ["package.xml", "setup.py", "setup.cfg", "resource", "mrr_ftc_nodes",
@@ -54,8 +55,6 @@ def test_colcon_built_joint_module_refuses_a_bad_parameter(colcon_install):
 def test_venv_install_is_found_by_ament_index():
     if not os.environ.get("AMENT_PREFIX_PATH"):
         pytest.skip("AMENT_PREFIX_PATH not set: run through `make test`")
-    from ament_index_python.packages import get_package_share_directory
-
     share = Path(get_package_share_directory("mrr_ftc"))
     assert (share / "package.xml").exists()
     assert (share / "config/params/paper_sec5.yaml").exists()

@@ -4,6 +4,7 @@ from pathlib import Path
 import pytest
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.srv import SetParameters
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -127,6 +128,4 @@ def test_rejects_parameter_change_out_of_range_at_run_time():
 
 
 def rclpy_node(ctx):
-    from rclpy.node import Node
-
     return Node("probe", context=ctx)

@@ -23,7 +23,7 @@ from std_msgs.msg import Bool
 from mrr_ftc_nodes import protocol
 from mrr_sim_bridge import scenario
 from mrr_sim_bridge.bridge_node import BridgeNode
-from mrr_sim_bridge.tools.cli import resolve_config
+from mrr_sim_bridge.scenario_files import resolve_config
 from mrr_sim_bridge.tools.demo import _stop, module_command
 from test.rosutil import domain_for, ros_context, spin_until
 

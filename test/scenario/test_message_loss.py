@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mrr_sim_bridge import runner, scenario
-from mrr_sim_bridge.tools.cli import _load_scenario_raw
+from mrr_sim_bridge.scenario_files import load_scenario_raw as _load_scenario_raw
 
 LOSS = 0.05
 

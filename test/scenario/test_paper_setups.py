@@ -10,7 +10,7 @@ tracking <= 20 mrad. These are behaviour, measured on the simulated closed loop.
 import pytest
 
 from mrr_sim_bridge import runner, scenario
-from mrr_sim_bridge.tools.cli import _load_scenario_raw
+from mrr_sim_bridge.scenario_files import load_scenario_raw as _load_scenario_raw
 
 
 def run(name, *overrides):

@@ -2,6 +2,7 @@
 import pytest
 
 from mrr_ftc_nodes.core.params import ConfigError
+from mrr_sim_bridge import scenario_files
 from mrr_sim_bridge.tools import cli
 
 
@@ -20,9 +21,9 @@ def test_bad_override_value_names_the_field(tmp_path, capsys):
 
 def test_apply_overrides_on_lists_and_removal():
     raw = {"a": 1, "modules": [{"x": {}}, {"x": {}}]}
-    cli.apply_overrides(raw, ["modules.*.x.y=2", "modules.1.x.z=[1, 2]", "a=null"])
+    scenario_files.apply_overrides(raw, ["modules.*.x.y=2", "modules.1.x.z=[1, 2]", "a=null"])
     assert raw == {"modules": [{"x": {"y": 2}}, {"x": {"y": 2, "z": [1, 2]}}]}
     with pytest.raises(ConfigError, match="expected KEY=VALUE"):
-        cli.apply_overrides(raw, ["novalue"])
+        scenario_files.apply_overrides(raw, ["novalue"])
     with pytest.raises(ConfigError, match="no list item '7'"):
-        cli.apply_overrides(raw, ["modules.7.x=1"])
+        scenario_files.apply_overrides(raw, ["modules.7.x=1"])

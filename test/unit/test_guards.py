@@ -1,5 +1,6 @@
 """Architecture guards: the core and physics are ROS-free, and a module sees only its own data."""
 import ast
+import inspect
 import subprocess
 import sys
 from pathlib import Path
@@ -43,8 +44,6 @@ def test_offline_stack_runs_without_loading_rclpy():
 
 
 def test_module_core_api_takes_only_its_own_measurement():
-    import inspect
-
     assert list(inspect.signature(JointModuleCore.step).parameters) == [
         "self", "t", "q", "qdot", "tau_s"]
     # nothing in the core module file names another module, the plant or the scenario
