@@ -1,4 +1,4 @@
-"""The campaign (mrr_sim_bridge/campaign.py) end to end on a small matrix: the files it
+"""The campaign (mrr_sim_bridge/campaign/) end to end on a small matrix: the files it
 writes, and behaviour that can fail — our detector finds both Section V faults quickly, the
 centralised momentum observer finds the joint-1 fault, and the tracking-error detector,
 calibrated on its own fault-free runs, raises no alarm in other fault-free runs (payload

@@ -1,0 +1,217 @@
+"""Fault-scenario campaign: every controller and detector of :mod:`mrr_sim_bridge.baselines`
+on one seeded matrix of runs, summarised in ``report.md`` with plots.
+
+    mrr campaign [--quick] [--out results/campaign]
+
+The package: :mod:`.matrix` (set-ups, fault cases, the matrix, scenario variants),
+:mod:`.jobs` (one closed loop reduced to numbers; the process pool), :mod:`.statistics`
+(the summary rows), :mod:`.report` (tables, findings, ``report.md``), :mod:`.plots`; here
+:func:`run_campaign`, which puts them together, and :func:`main_summary`.
+
+What is run (per set-up ``sec5`` = Section V chain, ``sec6`` = Section VI single module; per
+control rate, 1 kHz and 200 Hz; per controller ours / pd / pid / computed_torque):
+
+1. **Calibration** (fault-free): the variants of :func:`calibration.variants` — as written,
+   torque-sensor noise x3 with other seeds, a payload added at half time — shortened to
+   ``calibration_duration``. Every detector's threshold per module is ``margin`` x its
+   largest armed |residual| over these runs, rounded up (``calibration.round_up``), for
+   that set-up, rate and controller: each detector is calibrated the same way, on the same
+   runs, including ours (the shipped threshold files are not used).
+2. **Faulted runs**: every module in turn, ``K_tau`` dropped to each severity at a random
+   onset (uniform in ``onset_range``), run until ``after_onset`` seconds after it.
+3. **Fault-free runs** (for false alarms), other seeds than the calibration: ``payload``
+   (a payload change at a random time, removed again later), ``offset_drift`` (every torque
+   sensor's offset ramps to a random +-value in ``offset_range``, as 50 ms steps),
+   ``noise`` (torque-sensor noise x5 and half the encoder resolution).
+
+The onsets, payloads, drifts and noise seeds are drawn once per case from ``seed`` and
+shared by all controllers and rates (paired comparison). The detectors are passive, so all
+four watch each closed loop; the controller changes the loop (tracking and what each
+residual sees).
+
+Definitions used in the report
+
+* detection: the first armed sample at or after the onset with |r_i| > threshold_i on the
+  faulted module; latency = its time - onset; missed: none before the run ends.
+* false alarms: alarm episodes (|r| > threshold, a new episode after 1 s below) on any
+  module during fault-free simulated time: the fault-free runs and the part of faulted runs
+  before the onset, armed samples only; per hour of that simulated time (chain level).
+* isolation errors: faulted runs in which a *healthy* module's residual crossed its
+  threshold after the onset (not counted as false alarms).
+* tracking RMS: of q - q_d on the faulted joint, before the onset and from the onset on;
+  K_tau error: |K_hat - K_tau| 5 s after the onset, from the module's own K_tau estimator
+  (part of ours; it runs under every controller).
+
+Jobs run in a ``ProcessPoolExecutor`` (2 workers by default), with a tqdm bar.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mrr_sim_bridge import calibration
+from mrr_sim_bridge.campaign.jobs import default_workers, job_cost, run_pool
+from mrr_sim_bridge.campaign.matrix import (
+    CONTROLLER_LABEL,
+    CONTROLLERS,
+    DETECTOR_LABEL,
+    DETECTORS,
+    FULL,
+    QUICK,
+    SETUPS,
+    FaultCase,
+    Matrix,
+    Setup,
+    base_raw,
+    drawn_cases,
+    fault_free_variant,
+    with_rate,
+    with_thresholds,
+)
+from mrr_sim_bridge.campaign.plots import write_plots
+from mrr_sim_bridge.campaign.report import (
+    ABS_TIE,
+    TIE,
+    findings,
+    headline_table,
+    method_rows,
+    report_text,
+)
+from mrr_sim_bridge.campaign.statistics import summarise
+
+
+@dataclass
+class CampaignResult:
+    matrix: Matrix
+    thresholds: dict          # [setup][rate][controller][detector][module]
+    runs: list[dict]          # every evaluation job's reduced result
+    summary: list[dict]       # one row per setup, rate, controller, detector
+    wall_time_s: float
+    paths: list[Path]
+
+
+def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, workers: int = 2,
+                 progress: bool = True, plots: bool = True) -> CampaignResult:
+    """Calibrate every detector, run the matrix, write ``report.md`` (+ plots, runs.json)."""
+    matrix = matrix or (QUICK if quick else FULL)
+    out = Path(out)
+    wall0 = time.perf_counter()
+    rng = np.random.default_rng(matrix.seed)
+    bases = {s: base_raw(SETUPS[s]) for s in matrix.setups}
+    cal_specs, eval_plan = [], []
+    seed = 1000
+    for s in matrix.setups:
+        setup, base = SETUPS[s], bases[s]
+        cal_variants = calibration.variants(
+            with_rate(base, matrix.rates[0], matrix.calibration_duration),
+            seeds=matrix.calibration_seeds,
+            payloads=setup.calibration_payloads[:matrix.calibration_payloads])
+        cases = ([c for c in matrix.cases if c.setup == s] if matrix.cases is not None
+                 else drawn_cases(matrix, s, base, rng))
+        case_seeds = []
+        for _ in cases:
+            seed += 1
+            case_seeds.append(seed)     # one noise seed per case, shared by rates/controllers
+        free = []
+        for kind in matrix.fault_free:
+            for _ in range(matrix.fault_free_repeats):
+                seed += 1
+                free.append((kind, fault_free_variant(
+                    with_rate(base, matrix.rates[0], matrix.fault_free_duration), kind, setup,
+                    rng, seed)))
+        for rate in matrix.rates:
+            for ctrl in matrix.controllers:
+                for v in cal_variants:
+                    raw = with_rate(v.raw, rate, matrix.calibration_duration)
+                    cal_specs.append({"phase": "calibration", "setup": s, "rate": rate,
+                                      "controller": ctrl, "kind": v.name, "case": None,
+                                      "raw": raw, "cost": job_cost(raw, ctrl)})
+                for c, case_seed in zip(cases, case_seeds, strict=True):
+                    raw = with_rate(base, rate, c.onset + matrix.after_onset)
+                    raw["seed"] = case_seed
+                    raw["events"] = [{"t": c.onset, "module": c.module,
+                                      "actuator_effectiveness": c.severity}]
+                    eval_plan.append({"phase": "evaluation", "setup": s, "rate": rate,
+                                      "controller": ctrl, "kind": "fault", "case": asdict(c),
+                                      "raw": raw, "cost": job_cost(raw, ctrl)})
+                for kind, variant in free:
+                    raw = with_rate(variant, rate, matrix.fault_free_duration)
+                    eval_plan.append({"phase": "evaluation", "setup": s, "rate": rate,
+                                      "controller": ctrl, "kind": kind, "case": None,
+                                      "raw": raw, "cost": job_cost(raw, ctrl)})
+    bar = None
+    if progress:
+        from tqdm import tqdm  # noqa: PLC0415 (tqdm: loaded only for a progress bar)
+
+        bar = tqdm(total=len(cal_specs) + len(eval_plan), desc="campaign", unit="run",
+                   mininterval=0.5)
+    try:
+        cal_results = run_pool(cal_specs, workers, bar)
+        thresholds: dict = {}
+        sources: dict = {}     # the calibration variant that set each threshold
+        for r in cal_results:
+            key = (r["setup"], r["rate"], r["controller"])
+            cell = thresholds.setdefault(key[0], {}).setdefault(key[1], {}) \
+                .setdefault(key[2], {})
+            for d, per_module in r["max_residual"].items():
+                for n, v in per_module.items():
+                    if v >= cell.setdefault(d, {}).get(n, 0.0):
+                        cell[d][n] = v
+                        sources[(*key, d, n)] = r["kind"]
+        for cell in (c for s in thresholds.values() for r in s.values() for c in r.values()):
+            for per_module in cell.values():
+                for n, v in per_module.items():
+                    per_module[n] = calibration.round_up(matrix.margin * v)
+        for spec in eval_plan:
+            thr = thresholds[spec["setup"]][spec["rate"]][spec["controller"]]
+            spec["thresholds"] = thr
+            spec["raw"] = with_thresholds(spec["raw"], thr["ours"])
+        runs = run_pool(eval_plan, workers, bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - wall0
+    summary = summarise(runs, matrix)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / "report.md", out / "runs.json", out / "thresholds.json"]
+    (out / "runs.json").write_text(json.dumps(runs, indent=1) + "\n")
+    (out / "thresholds.json").write_text(json.dumps(_str_keys(thresholds), indent=1) + "\n")
+    if plots:
+        paths += write_plots(runs, summary, matrix, out)
+    sim_time = sum(r["duration_s"] for r in cal_results + runs)
+    cpu = sum(r["wall_time_s"] for r in cal_results + runs)
+    (out / "report.md").write_text(report_text(
+        summary, runs, thresholds, matrix, sources=sources, quick=quick, wall=wall,
+        sim_time=sim_time,
+        cpu=cpu, n_jobs=len(cal_results) + len(runs), workers=workers,
+        plots=[p.name for p in paths[3:]]))
+    return CampaignResult(matrix, thresholds, runs, summary, wall, paths)
+
+
+def _str_keys(d):
+    return {str(k): _str_keys(v) for k, v in d.items()} if isinstance(d, dict) else d
+
+
+def main_summary(result: CampaignResult) -> str:
+    """The console summary of ``mrr campaign``: the headline tables."""
+    lines = []
+    for s in result.matrix.setups:
+        for rate in result.matrix.rates:
+            rows = method_rows(result.summary, s, rate)
+            if rows:
+                lines.append(f"\n{s} @ {rate:g} Hz")
+                lines += headline_table(result.summary, s, rate)
+    lines.append(f"\ncampaign: {len(result.runs)} evaluation runs in "
+                 f"{result.wall_time_s:.0f} s wall")
+    return "\n".join(lines)
+
+
+__all__ = ["ABS_TIE", "CONTROLLERS", "CONTROLLER_LABEL", "DETECTORS", "DETECTOR_LABEL", "FULL",
+           "QUICK", "SETUPS", "TIE", "CampaignResult", "FaultCase", "Matrix", "Setup",
+           "base_raw", "default_workers", "fault_free_variant", "findings", "headline_table",
+           "main_summary", "method_rows", "report_text", "run_campaign", "summarise",
+           "with_rate", "with_thresholds", "write_plots"]

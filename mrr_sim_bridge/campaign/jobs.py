@@ -1,0 +1,102 @@
+"""The campaign's jobs: one closed loop reduced to the numbers the report needs
+(:func:`run_job`), and the process pool that runs them, longest first (:func:`run_pool`)."""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+import numpy as np
+
+from mrr_sim_bridge import baselines
+from mrr_sim_bridge import scenario as scenario_mod
+from mrr_sim_bridge.campaign.matrix import DETECTORS
+
+
+def _rms(x: np.ndarray) -> float | None:
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x ** 2))) if x.size else None
+
+
+def run_job(spec: dict) -> dict:
+    """Run one closed loop (in a worker) and reduce it to the numbers the report needs."""
+    scen = scenario_mod.from_dict(spec["raw"])
+    trace = baselines.simulate(scen, spec["controller"], detectors=DETECTORS)
+    t = trace.t
+    names = list(trace.names)
+    arm = scen.modules[0].config.detector.arm_delay
+    armed = t >= t[0] + arm
+    out = {k: spec[k] for k in ("phase", "setup", "rate", "controller", "kind", "case")}
+    out["wall_time_s"] = trace.wall_time
+    out["duration_s"] = scen.duration
+    if spec["phase"] == "calibration":
+        out["max_residual"] = {d: {n: float(np.max(np.abs(r[armed, i])))
+                                   for i, n in enumerate(names)}
+                               for d, r in trace.residuals.items()}
+        return out
+    thresholds = spec["thresholds"]
+    err = trace.q - trace.q_d
+    det: dict[str, dict] = {}
+    if spec["kind"] == "fault":
+        case = spec["case"]
+        j = names.index(case["module"])
+        onset = case["onset"]
+        pre = armed & (t < onset)
+        post = armed & (t >= onset)
+        out["fault_free_time_s"] = max(0.0, onset - arm)
+        for d, r in trace.residuals.items():
+            thr = [thresholds[d][n] for n in names]
+            alarms = sum(len(baselines.alarm_episodes(t, r[:, i], thr[i], pre))
+                         for i in range(len(names)))
+            hit = np.flatnonzero(post & (np.abs(r[:, j]) > thr[j]))
+            isolation = any(np.any(post & (np.abs(r[:, i]) > thr[i]))
+                            for i in range(len(names)) if i != j)
+            det[d] = {"false_alarms": alarms,
+                      "latency_s": float(t[hit[0]] - onset) if hit.size else None,
+                      "isolation_error": bool(isolation),
+                      "margin": float(thr[j] / np.max(np.abs(r[pre, j]))) if pre.any() else None}
+        before, after = t < onset, t >= onset
+        out["rms_before_rad"] = _rms(err[before, j])
+        out["rms_after_rad"] = _rms(err[after, j])
+        out["max_after_rad"] = float(np.max(np.abs(err[after, j])))
+        idx = int(np.searchsorted(t, onset + 5.0))
+        out["k_error_5s"] = (float(abs(trace.k_hat[idx, j] - case["severity"]))
+                             if idx < t.size else None)
+    else:
+        out["fault_free_time_s"] = float(t[-1] - t[0] - arm)
+        for d, r in trace.residuals.items():
+            thr = [thresholds[d][n] for n in names]
+            det[d] = {"false_alarms": sum(len(baselines.alarm_episodes(t, r[:, i], thr[i], armed))
+                                          for i in range(len(names)))}
+        out["rms_rad"] = _rms(err)
+    out["detectors"] = det
+    return out
+
+
+def run_pool(specs: list[dict], workers: int, bar) -> list[dict]:
+    """Run the jobs, longest first, on ``workers`` processes (in-process for workers <= 1)."""
+    order = sorted(range(len(specs)), key=lambda k: -specs[k]["cost"])
+    results: list[dict | None] = [None] * len(specs)
+    if workers <= 1:
+        for k in order:
+            results[k] = run_job(specs[k])
+            if bar is not None:
+                bar.update(1)
+        return results
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(run_job, specs[k]): k for k in order}
+        for fut in as_completed(futures):
+            results[futures[fut]] = fut.result()
+            if bar is not None:
+                bar.update(1)
+    return results
+
+
+def job_cost(raw: dict, controller: str) -> float:
+    """Rough relative cost of a job (for scheduling only)."""
+    n = len(raw["modules"])
+    per_s = float(raw["control_rate"]) * (2.0 * n + 3.0) + 2000.0 * n
+    return float(raw["duration"]) * per_s * (1.2 if controller == "computed_torque" else 1.0)
+
+
+def default_workers() -> int:
+    return max(1, min(2, os.cpu_count() or 1))

@@ -1,0 +1,148 @@
+"""The campaign's matrix: the set-ups (Section V chain, Section VI module), fault cases,
+the :class:`Matrix` with its :data:`FULL` and :data:`QUICK` presets, and the scenario variants
+the jobs run (rate, thresholds, fault-free variants, drawn fault cases)."""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mrr_sim_bridge import baselines, calibration
+from mrr_sim_bridge import scenario as scenario_mod
+from mrr_sim_bridge.scenario_files import resolve_config
+
+DETECTORS = baselines.DETECTORS
+CONTROLLERS = baselines.CONTROLLERS
+DETECTOR_LABEL = {"ours": "ours (velocity observer)", "paper_observer": "paper observer "
+                  "(sign, Euler)", "tracking_error": "tracking-error threshold",
+                  "gmo": "GMO (centralised)"}
+CONTROLLER_LABEL = {"ours": "ours (adaptive)", "pd": "PD (eq. 21, no adaptation)",
+                    "pid": "PID", "computed_torque": "computed torque (centralised)"}
+
+
+@dataclass(frozen=True)
+class Setup:
+    """One chain of the campaign and the ranges its random cases are drawn from."""
+
+    scenario: str                       # name under config/scenarios or a path
+    calibration_payloads: tuple[float, ...]
+    payload_range: tuple[float, float]  # kg added in the payload variant
+    offset_range: tuple[float, float]   # |final offset| of the drift variant [N m]
+    onset_range: tuple[float, float]
+
+
+SETUPS = {
+    "sec5": Setup("paper_sec5", (1.0, 2.0), (0.5, 3.0), (1.0, 4.0), (3.0, 12.0)),
+    "sec6": Setup("paper_sec6", (0.5, 1.0), (0.25, 1.5), (0.05, 0.3), (2.0, 8.0)),
+}
+
+
+@dataclass(frozen=True)
+class FaultCase:
+    setup: str
+    module: str
+    severity: float
+    onset: float
+
+
+@dataclass(frozen=True)
+class Matrix:
+    """The campaign's matrix; :data:`FULL` and :data:`QUICK` are the two presets."""
+
+    setups: tuple[str, ...] = ("sec5", "sec6")
+    rates: tuple[float, ...] = (1000.0, 200.0)
+    controllers: tuple[str, ...] = CONTROLLERS
+    severities: tuple[float, ...] = (0.8, 0.6, 0.4, 0.2)
+    repeats: dict = field(default_factory=lambda: {"sec5": 3, "sec6": 5})
+    after_onset: float = 8.0
+    fault_free: tuple[str, ...] = ("payload", "offset_drift", "noise")
+    fault_free_repeats: int = 3
+    fault_free_duration: float = 30.0
+    calibration_duration: float = 30.0
+    calibration_seeds: int = 2
+    calibration_payloads: int = 2       # how many of the set-up's calibration payloads
+    margin: float = calibration.DEFAULT_MARGIN
+    onset_range: tuple[float, float] | None = None   # None: the set-up's
+    cases: tuple[FaultCase, ...] | None = None       # explicit fault cases instead of drawn
+    seed: int = 0
+
+
+FULL = Matrix()
+QUICK = Matrix(severities=(0.8, 0.4), repeats={"sec5": 1, "sec6": 1}, after_onset=5.0,
+               fault_free_repeats=1, fault_free_duration=10.0, calibration_duration=8.0,
+               calibration_seeds=1, calibration_payloads=1, onset_range=(2.0, 4.0))
+
+
+def base_raw(setup: Setup) -> dict:
+    """The set-up's scenario file without its faults and threshold file."""
+    raw = scenario_mod.load_raw(resolve_config(setup.scenario))
+    raw = calibration.fault_free(raw)
+    raw.pop("evaluation", None)
+    return raw
+
+
+def with_rate(raw: dict, rate: float, duration: float) -> dict:
+    out = copy.deepcopy(raw)
+    out["control_rate"] = float(rate)
+    out["duration"] = float(duration)
+    return out
+
+
+def with_thresholds(raw: dict, thresholds: dict[str, float]) -> dict:
+    out = copy.deepcopy(raw)
+    for m in out["modules"]:
+        m.setdefault("detector", {})["threshold"] = float(thresholds[m["name"]])
+    return out
+
+
+def fault_free_variant(raw: dict, kind: str, setup: Setup, rng: np.random.Generator,
+                       seed: int) -> dict:
+    """One fault-free evaluation run of ``kind`` (payload / offset_drift / noise)."""
+    out = copy.deepcopy(raw)
+    out["seed"] = int(seed)
+    duration = float(out["duration"])
+    events = list(out.get("events", []))
+    if kind == "payload":
+        m0 = float(out.get("payload_mass", 0.0))
+        added = float(rng.uniform(*setup.payload_range))
+        t_on = float(rng.uniform(0.2, 0.5)) * duration
+        t_off = float(rng.uniform(0.65, 0.9)) * duration
+        events += [{"t": round(t_on, 3), "payload_mass": m0 + added},
+                   {"t": round(t_off, 3), "payload_mass": m0}]
+    elif kind == "offset_drift":
+        start = float(rng.uniform(0.1, 0.3)) * duration
+        ramp = float(rng.uniform(0.3, 0.5)) * duration
+        for m in out["modules"]:
+            mu0 = float(m.get("torque_sensor", {}).get("offset", 0.0))
+            final = float(rng.uniform(*setup.offset_range)) * float(rng.choice([-1.0, 1.0]))
+            steps = max(1, int(ramp / 0.05))
+            events += [{"t": round(start + k * ramp / steps, 4), "module": m["name"],
+                        "torque_sensor_offset": mu0 + final * k / steps}
+                       for k in range(1, steps + 1)]
+    elif kind == "noise":
+        for m in out["modules"]:
+            sensor = m.setdefault("torque_sensor", {})
+            std = float(sensor.get("noise_std", 0.0))
+            sensor["noise_std"] = 5.0 * std if std > 0.0 else 0.1
+            enc = m.setdefault("encoder", {})
+            cpr = int(enc.get("counts_per_rev", 1_048_576))
+            if cpr:
+                enc["counts_per_rev"] = max(1, cpr // 2)
+    else:
+        raise ValueError(f"fault-free variant: unknown kind {kind!r}")
+    out["events"] = sorted(events, key=lambda e: e["t"])
+    return out
+
+
+def drawn_cases(matrix: Matrix, setup_key: str, raw: dict, rng: np.random.Generator
+                 ) -> list[FaultCase]:
+    setup = SETUPS[setup_key]
+    lo, hi = matrix.onset_range or setup.onset_range
+    cases = []
+    for m in raw["modules"]:
+        for sev in matrix.severities:
+            for _ in range(matrix.repeats.get(setup_key, 1)):
+                cases.append(FaultCase(setup_key, m["name"], float(sev),
+                                       round(float(rng.uniform(lo, hi)), 3)))
+    return cases

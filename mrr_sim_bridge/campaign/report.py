@@ -1,0 +1,202 @@
+"""The campaign's report: headline tables, the findings (where a baseline beats ours and
+where ours is ahead) and the markdown of ``report.md``."""
+from __future__ import annotations
+
+from mrr_sim_bridge.campaign.matrix import DETECTORS, Matrix
+
+
+def method_rows(summary: list[dict], setup: str, rate: float) -> list[tuple[str, dict]]:
+    """The headline's methods: our controller with each detector, each baseline controller
+    with our detector, and the fully centralised pair."""
+    cell = {(r["controller"], r["detector"]): r for r in summary
+            if r["setup"] == setup and r["rate"] == rate}
+    out = []
+    for label, key in (("ours", ("ours", "ours")),
+                       ("paper observer (sign, Euler)", ("ours", "paper_observer")),
+                       ("tracking-error threshold", ("ours", "tracking_error")),
+                       ("GMO (centralised)", ("ours", "gmo")),
+                       ("PD, eq. (21) w/o adaptation", ("pd", "ours")),
+                       ("PID", ("pid", "ours")),
+                       ("computed torque (centralised)", ("computed_torque", "ours")),
+                       ("computed torque + GMO (all centralised)", ("computed_torque", "gmo"))):
+        if key in cell:
+            out.append((label, cell[key]))
+    return out
+
+
+def _f(x, fmt="{:.3g}", none="–"):
+    return none if x is None else fmt.format(x)
+
+
+def headline_table(summary: list[dict], setup: str, rate: float) -> list[str]:
+    lines = ["| method (controller / detector) | detection rate | median latency ms | "
+             "p95 latency ms | false alarms /h | missed | isolation errors | "
+             "RMS before mrad | RMS after mrad | K̂_τ error |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for label, r in method_rows(summary, setup, rate):
+        lines.append(
+            f"| {label} | {r['detected']}/{r['faults']} ({_f(r['detection_rate'], '{:.0%}')})"
+            f" | {_f(r['median_latency_ms'], '{:.0f}')} | {_f(r['p95_latency_ms'], '{:.0f}')} "
+            f"| {_f(r['false_alarms_per_hour'], '{:.0f}')} ({r['false_alarms']} in "
+            f"{60 * r['fault_free_hours']:.0f} min) | {r['missed']} | {r['isolation_errors']} "
+            f"| {_f(r['rms_before_mrad'], '{:.3f}')} | {_f(r['rms_after_mrad'], '{:.3f}')} "
+            f"| {_f(r['k_error'], '{:.3f}')} |")
+    return lines
+
+
+TIE = 0.10  # relative difference below which two continuous figures count as a tie
+
+
+# differences below these absolute amounts are ties too
+ABS_TIE = {"median_latency_ms": 2.0, "p95_latency_ms": 2.0, "rms_before_mrad": 0.005,
+           "rms_after_mrad": 0.005, "k_error": 0.01}
+
+
+def _better(theirs, mine, higher_better: bool, continuous: bool, abs_tie: float = 0.0
+            ) -> bool | None:
+    """True/False when one is better, None for a tie or a missing figure."""
+    if theirs is None or mine is None:
+        return None
+    if continuous and (abs(theirs - mine) <= TIE * max(abs(theirs), abs(mine))
+                       or abs(theirs - mine) <= abs_tie):
+        return None
+    if theirs == mine:
+        return None
+    return theirs > mine if higher_better else theirs < mine
+
+
+def findings(summary: list[dict], matrix: Matrix) -> tuple[list[str], list[str]]:
+    """Plain sentences: where a baseline beats ours, and where ours is ahead. Detectors are
+    compared on our controller's loop (detection figures), controllers with our detector in
+    their loop (tracking, K_tau, and how well our detector does there). Differences within
+    10 % (or below :data:`ABS_TIE`) count as ties and are not listed."""
+    detector_checks = [("detection rate", "detection_rate", True, True, "{:.0%}"),
+                       ("median latency", "median_latency_ms", False, True, "{:.0f} ms"),
+                       ("p95 latency", "p95_latency_ms", False, True, "{:.0f} ms"),
+                       ("false alarms", "false_alarms_per_hour", False, False, "{:.0f}/h"),
+                       ("isolation errors", "isolation_errors", False, False, "{:d}")]
+    controller_checks = [
+        ("tracking RMS before the fault", "rms_before_mrad", False, True, "{:.3f} mrad"),
+        ("tracking RMS after the fault", "rms_after_mrad", False, True, "{:.3f} mrad"),
+        ("K̂_τ error", "k_error", False, True, "{:.3f}"),
+        ("detection rate of our detector in its loop", "detection_rate", True, True,
+         "{:.0%}"),
+        ("false alarms of our detector in its loop", "false_alarms_per_hour", False, False,
+         "{:.0f}/h")]
+    loses, wins = [], []
+    for s in matrix.setups:
+        for rate in matrix.rates:
+            rows = method_rows(summary, s, rate)
+            if not rows:
+                continue
+            ours = rows[0][1]
+            where = f"{s} @ {rate:g} Hz"
+            for label, r in rows[1:]:
+                is_detector = r["controller"] == "ours"
+                both = r["controller"] != "ours" and r["detector"] != "ours"
+                checks = (detector_checks + controller_checks[:3] if both
+                          else detector_checks if is_detector else controller_checks)
+                for what, key, higher_better, continuous, fmt in checks:
+                    if "latency" in key and (r["detection_rate"] or 0) < (
+                            ours["detection_rate"] or 0):
+                        continue   # a faster median over fewer detections is no win
+                    better = _better(r[key], ours[key], higher_better, continuous,
+                                     ABS_TIE.get(key, 0.0))
+                    if better is None:
+                        continue
+                    text = (f"{where}: **{label}** {'beats' if better else 'is behind'} ours "
+                            f"on {what}: {fmt.format(r[key])} vs {fmt.format(ours[key])}")
+                    (loses if better else wins).append(text)
+    return loses, wins
+
+
+def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall: float,
+                sim_time: float, cpu: float, n_jobs: int, workers: int, plots: list[str],
+                sources: dict | None = None) -> str:
+    lines = ["# Campaign: ours vs baselines", "",
+             f"{'Quick' if quick else 'Full'} matrix; {n_jobs} runs ({sim_time:.0f} s "
+             f"simulated, {cpu:.0f} s of closed-loop CPU) in **{wall:.0f} s wall** on "
+             f"{workers} worker processes. Generated by `mrr campaign"
+             f"{' --quick' if quick else ''}` (`mrr_sim_bridge/campaign/`, definitions in "
+             "the docstring of its `__init__.py`; methods in `mrr_sim_bridge/baselines.py`).",
+             "",
+             f"Matrix: set-ups {', '.join(matrix.setups)}; control rates "
+             f"{', '.join(f'{r:g} Hz' for r in matrix.rates)}; controllers "
+             f"{', '.join(matrix.controllers)}; severities K_τ ∈ "
+             f"{{{', '.join(f'{s:g}' for s in matrix.severities)}}}"
+             + (" (explicit cases)" if matrix.cases is not None else
+                ", every module, " + ", ".join(f"{n} random onsets ({k})" for k, n
+                                               in matrix.repeats.items()) + " each")
+             + f", {matrix.after_onset:g} s after the onset; fault-free runs "
+             f"{', '.join(matrix.fault_free)} x {matrix.fault_free_repeats} of "
+             f"{matrix.fault_free_duration:g} s; thresholds = {matrix.margin:g} x fault-free "
+             f"max over {matrix.calibration_duration:g} s calibration runs, per set-up, rate "
+             f"and controller. Seed {matrix.seed}.", ""]
+    lines += ["Methods: the detectors are compared on our controller's closed loop; the "
+              "baseline controllers with our detector (recalibrated on their loop). RMS = "
+              "median over faulted runs of the faulted joint's tracking RMS; latency over "
+              "detected faults; K̂_τ error = median |K̂_τ − K_τ| 5 s after the onset (our "
+              "module's estimator).", ""]
+    for s in matrix.setups:
+        for rate in matrix.rates:
+            if not method_rows(summary, s, rate):
+                continue
+            title = {"sec5": "Section V chain (3 modules)", "sec6": "Section VI module"}[s]
+            lines += [f"## {title}, {rate:g} Hz", ""] + headline_table(summary, s, rate) + [""]
+    loses, wins = findings(summary, matrix)
+    lines += ["## Where a baseline beats ours", ""]
+    lines += [f"- {x}" for x in loses] or ["- nowhere in this matrix"]
+    lines += ["", "## Where ours is ahead", ""]
+    lines += [f"- {x}" for x in wins] or ["- nowhere in this matrix"]
+    lines += ["", "## Detection rate and median latency by severity (our controller)", "",
+              "| set-up | rate | detector | " + " | ".join(
+                  f"K_τ={s:g}" for s in matrix.severities) + " |",
+              "|---|---|---|" + "---|" * len(matrix.severities)]
+    for r in summary:
+        if r["controller"] != "ours":
+            continue
+        cells = []
+        for sev in matrix.severities:
+            b = r["by_severity"].get(float(sev))
+            cells.append("–" if b is None else
+                         f"{b['rate']:.0%}, {_f(b['median_ms'], '{:.0f}')} ms")
+        lines.append(f"| {r['setup']} | {r['rate']:g} | {r['detector']} | "
+                     + " | ".join(cells) + " |")
+    lines += ["", "## False alarms by fault-free condition (every controller × detector)", "",
+              "Alarm episodes; `before onset` = the fault-free part of the faulted runs.", "",
+              "| set-up | rate | controller | detector | before onset | "
+              + " | ".join(matrix.fault_free) + " | per hour |",
+              "|---|---|---|---|---|" + "---|" * len(matrix.fault_free) + "---|"]
+    for r in summary:
+        k = r["false_alarms_by_kind"]
+        lines.append(f"| {r['setup']} | {r['rate']:g} | {r['controller']} | {r['detector']} | "
+                     f"{k.get('fault', 0)} | "
+                     + " | ".join(str(k.get(x, 0)) for x in matrix.fault_free)
+                     + f" | {_f(r['false_alarms_per_hour'], '{:.0f}')} |")
+    lines += ["", "## Full grid: detection rate / false alarms per hour", "",
+              "| set-up | rate | controller | " + " | ".join(DETECTORS) + " |",
+              "|---|---|---|" + "---|" * len(DETECTORS)]
+    cells: dict[tuple, dict] = {}
+    for r in summary:
+        cells.setdefault((r["setup"], r["rate"], r["controller"]), {})[r["detector"]] = r
+    for (s, rate, ctrl), per in cells.items():
+        lines.append(f"| {s} | {rate:g} | {ctrl} | " + " | ".join(
+            f"{_f(per[d]['detection_rate'], '{:.0%}')} / "
+            f"{_f(per[d]['false_alarms_per_hour'], '{:.0f}')}" for d in DETECTORS) + " |")
+    lines += ["", "## Calibrated thresholds", "",
+              "Units: ours and paper observer rad/s, tracking error rad, GMO N·m (joint side). "
+              "In brackets: the calibration run whose residual set the threshold.",
+              "", "| set-up | rate | controller | detector | per module |",
+              "|---|---|---|---|---|"]
+    sources = sources or {}
+    for s, per_rate in thresholds.items():
+        for rate, per_ctrl in per_rate.items():
+            for ctrl, per_det in per_ctrl.items():
+                for d, per_mod in per_det.items():
+                    lines.append(f"| {s} | {rate:g} | {ctrl} | {d} | " + ", ".join(
+                        f"{n} {v:.4g} ({sources.get((s, rate, ctrl, d, n), '?')})"
+                        for n, v in per_mod.items()) + " |")
+    if plots:
+        lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in plots]
+    lines += ["", "Per-run numbers: `runs.json`; thresholds: `thresholds.json`.", ""]
+    return "\n".join(lines)
