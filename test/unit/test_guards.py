@@ -12,6 +12,7 @@ from mrr_sim_bridge import runner, scenario
 ROOT = Path(__file__).resolve().parents[2]
 ROS_PACKAGES = {"rclpy", "std_msgs", "sensor_msgs", "geometry_msgs", "diagnostic_msgs",
                 "rosgraph_msgs", "builtin_interfaces", "rcl_interfaces", "ament_index_python"}
+ROS_SUFFIXES = ("_msgs", "_srvs", "_interfaces")      # any other message/service package
 ROS_FREE = [*sorted((ROOT / "mrr_ftc_nodes/core").glob("*.py")),
             *sorted((ROOT / "mrr_sim_bridge/physics").glob("*.py")),
             ROOT / "mrr_sim_bridge/runner.py", ROOT / "mrr_sim_bridge/scenario.py",
@@ -29,8 +30,15 @@ def imported_roots(path: Path) -> set[str]:
     return roots
 
 
+def is_ros_package(root: str) -> bool:
+    return root in ROS_PACKAGES or root.startswith(("rcl_", "rmw")) or root.endswith(ROS_SUFFIXES)
+
+
 def test_core_and_physics_import_no_ros_package():
-    offenders = {str(p.relative_to(ROOT)): imported_roots(p) & ROS_PACKAGES for p in ROS_FREE}
+    """Any import counts, at module top or inside a function (the project's own import rules
+    are in test_import_graph.py)."""
+    offenders = {str(p.relative_to(ROOT)): {r for r in imported_roots(p) if is_ros_package(r)}
+                 for p in ROS_FREE}
     assert {k: v for k, v in offenders.items() if v} == {}
 
 
