@@ -18,12 +18,16 @@ import argparse
 import os
 import timeit
 
+import rclpy
 from geometry_msgs.msg import WrenchStamped
+from rclpy.context import Context
 from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from mrr_ftc_nodes import cdr, protocol
 from mrr_ftc_nodes.core import timebase
+from mrr_ftc_nodes.share import configure_dds
 
 MODULE = "m1"
 T, Q, QDOT, TAU = 12.345, 0.5, -0.25, 1.5
@@ -90,12 +94,6 @@ def us_per_op(fn, number: int, repeat: int) -> float:
 
 
 def publish_costs(table, number, repeat):
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.signals import SignalHandlerOptions
-
-    from mrr_ftc_nodes.share import configure_dds
-
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 90))
     configure_dds()
