@@ -1,15 +1,18 @@
 """One schema for every per-module setting: the core, the scenario validator and the node.
 
 Each setting is a field of a frozen dataclass group (`NominalModel`, `ControllerConfig`,
-`ObserverConfig`, `DetectorConfig`, `HealthConfig`). The field's metadata carries the
-description (units, the paper's symbol), the allowed range and, for arrays, the length. From
-that single definition
+`ObserverConfig`, `DetectorConfig`, `HealthConfig`, `InputConfig`), written with
+:func:`~mrr_ftc_nodes.core.schema.setting`: the field's metadata carries the description
+(units, the paper's symbol), the allowed range and, for arrays, the length. From that single
+definition
 
 * :func:`json_schema` builds the JSON Schema that validates a scenario file's module blocks,
-* :func:`parameter_specs` lists ``(dotted_name, default, spec)`` for the ROS node, which
-  declares each as a parameter with a descriptor and range,
+* :func:`parameter_specs` lists a :class:`~mrr_ftc_nodes.core.schema.ParamSpec` per setting
+  for the ROS node, which declares each as a parameter with a descriptor and range,
 * :func:`build_module_config` turns a nested mapping (scenario block, or parameters) into a
   validated :class:`ModuleConfig`, raising :class:`ConfigError` naming the field and range.
+
+Rules over several settings: ``theta_min <= theta_max`` (:meth:`ControllerConfig.cross_check`).
 
 Defaults are the paper's Section V values (eq. 44 and the text after Table I) where the paper
 gives one; the numerical choices that the paper leaves open (adaptation rates, projection
@@ -17,24 +20,16 @@ bounds, boundary layers, sub-steps) are explained in each description and in the
 """
 from __future__ import annotations
 
-import dataclasses
-import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
+from mrr_ftc_nodes.core import schema
+from mrr_ftc_nodes.core.schema import ConfigError, ParamSpec, range_text, setting
 
-class ConfigError(ValueError):
-    """A configuration value is missing, of the wrong type, or out of its allowed range."""
-
-
-def setting(default, description, *, ge=None, gt=None, le=None, lt=None, choices=None,
-            length=None, min_length=None):
-    """A dataclass field carrying its own description and validation rule."""
-    meta = {"description": description, "ge": ge, "gt": gt, "le": le, "lt": lt,
-            "choices": tuple(choices) if choices else None, "length": length,
-            "min_length": min_length}
-    return field(default=default, metadata=meta)
+__all__ = ["GROUPS", "ConfigError", "ControllerConfig", "DetectorConfig", "HealthConfig",
+           "InputConfig", "ModuleConfig", "NominalModel", "ObserverConfig", "build_module_config",
+           "flatten", "json_schema", "parameter_specs", "range_text", "unflatten"]
 
 
 @dataclass(frozen=True)
@@ -102,6 +97,15 @@ class ControllerConfig:
         "the hand-over, not the joint [rad]", gt=0.0)
     torque_limit: float = setting(300.0, "|tau_c| saturation of the motor command [N m]",
                                   gt=0.0)
+
+    def cross_check(self, path: str) -> None:
+        for i, (lo, hi) in enumerate(zip(self.theta_min, self.theta_max, strict=True)):
+            if lo > hi:
+                raise ConfigError(f"{path}.theta_min[{i}]: must be <= theta_max[{i}] "
+                                  f"({hi:g}), got {lo:g}")
+        if self.theta_initial and len(self.theta_initial) != 6:
+            raise ConfigError(f"{path}.theta_initial: expected 0 or 6 numbers, got "
+                              f"{len(self.theta_initial)}")
 
 
 @dataclass(frozen=True)
@@ -200,172 +204,25 @@ GROUPS: dict[str, type] = {"nominal": NominalModel, "controller": ControllerConf
                            "health": HealthConfig, "input": InputConfig}
 
 
-def _kind(default) -> str:
-    if isinstance(default, bool):
-        return "bool"
-    if isinstance(default, int):
-        return "int"
-    if isinstance(default, float):
-        return "float"
-    if isinstance(default, str):
-        return "str"
-    return "float_array"
-
-
-def range_text(meta: Mapping[str, Any], default=None) -> str:
-    """Human text of a field's allowed range, e.g. '> 0' or 'one of observer'."""
-    parts = []
-    if isinstance(default, bool):
-        return "true or false"
-    if meta.get("choices"):
-        return "one of " + ", ".join(map(str, meta["choices"]))
-    for key, op in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
-        if meta.get(key) is not None:
-            parts.append(f"{op} {meta[key]:g}")
-    if meta.get("length") is not None:
-        parts.append(f"length {meta['length']}")
-    if isinstance(default, tuple):
-        return "a list of numbers" + (" each " + " and ".join(parts) if parts else "")
-    return " and ".join(parts) if parts else "any finite value"
-
-
-def _check_number(path: str, value, meta) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"{path}: expected a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ConfigError(f"{path}: must be finite, got {value!r}")
-    bad = ((meta.get("gt") is not None and not value > meta["gt"])
-           or (meta.get("ge") is not None and not value >= meta["ge"])
-           or (meta.get("lt") is not None and not value < meta["lt"])
-           or (meta.get("le") is not None and not value <= meta["le"]))
-    if bad:
-        raise ConfigError(f"{path}: must be {range_text(meta)}, got {value!r}")
-    return value
-
-
-def check_value(path: str, value, default, meta):
-    """Validate one value against its field definition; return it normalised."""
-    kind = _kind(default)
-    if kind == "bool":
-        if not isinstance(value, bool):
-            raise ConfigError(f"{path}: expected true or false, got {value!r}")
-        return value
-    if kind == "str":
-        if not isinstance(value, str) or (meta.get("choices") and value not in meta["choices"]):
-            raise ConfigError(f"{path}: must be {range_text(meta)}, got {value!r}")
-        return value
-    if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{path}: expected an integer, got {value!r}")
-        return int(_check_number(path, value, meta))
-    if kind == "float":
-        return float(_check_number(path, value, meta))
-    if isinstance(value, str | bytes) or not hasattr(value, "__iter__"):
-        raise ConfigError(f"{path}: expected a list of numbers, got {value!r}")
-    items = tuple(value)
-    length = meta.get("length")
-    if length is not None and len(items) != length:
-        raise ConfigError(f"{path}: expected {length} numbers, got {len(items)}")
-    elem_meta = {k: meta.get(k) for k in ("gt", "ge", "lt", "le")}
-    return tuple(float(_check_number(f"{path}[{i}]", v, elem_meta)) for i, v in enumerate(items))
-
-
-def _sub(path: str, name: str) -> str:
-    return f"{path}.{name}" if path else name
-
-
-def build_group(cls, values: Mapping[str, Any] | None, path: str):
-    """Build one dataclass group from a mapping, validating every given field."""
-    values = dict(values or {})
-    known = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - set(known))
-    if unknown:
-        raise ConfigError(f"{_sub(path, unknown[0])}: unknown setting (allowed: "
-                          f"{', '.join(sorted(known))})")
-    kwargs = {name: check_value(_sub(path, name), values[name], known[name].default,
-                                known[name].metadata)
-              for name in values}
-    return cls(**kwargs)
+def parameter_specs(cls=ModuleConfig, prefix: str = "") -> tuple[ParamSpec, ...]:
+    """A :class:`ParamSpec` ``(dotted_name, default, metadata)`` per setting (for ROS)."""
+    return tuple(schema.parameter_specs(cls, prefix))
 
 
 def build_module_config(values: Mapping[str, Any] | None = None,
                         path: str = "module") -> ModuleConfig:
     """Nested mapping ``{group: {field: value}}`` -> validated :class:`ModuleConfig`."""
-    values = dict(values or {})
-    unknown = sorted(set(values) - set(GROUPS))
-    if unknown:
-        raise ConfigError(f"{_sub(path, unknown[0])}: unknown block (allowed: "
-                          f"{', '.join(GROUPS)})")
-    config = ModuleConfig(**{name: build_group(cls, values.get(name), _sub(path, name))
-                             for name, cls in GROUPS.items()})
-    _cross_check(config, path)
-    return config
-
-
-def _cross_check(config: ModuleConfig, path: str) -> None:
-    ctrl = config.controller
-    for i, (lo, hi) in enumerate(zip(ctrl.theta_min, ctrl.theta_max, strict=True)):
-        if lo > hi:
-            raise ConfigError(f"{_sub(path, 'controller')}.theta_min[{i}]: must be <= "
-                              f"theta_max[{i}] "
-                              f"({hi:g}), got {lo:g}")
-    if ctrl.theta_initial and len(ctrl.theta_initial) != 6:
-        raise ConfigError(f"{_sub(path, 'controller')}.theta_initial: expected 0 or 6 numbers, "
-                          f"got "
-                          f"{len(ctrl.theta_initial)}")
-
-
-def parameter_specs():
-    """Yield ``(dotted_name, default, metadata)`` for every module setting (for ROS)."""
-    for group, cls in GROUPS.items():
-        for f in dataclasses.fields(cls):
-            yield f"{group}.{f.name}", f.default, f.metadata
+    return schema.build_group(ModuleConfig, values, path)
 
 
 def flatten(config: ModuleConfig) -> dict[str, Any]:
     """``ModuleConfig`` -> ``{dotted_name: value}`` (the inverse of :func:`unflatten`)."""
-    return {f"{group}.{name}": value
-            for group in GROUPS
-            for name, value in dataclasses.asdict(getattr(config, group)).items()}
+    return schema.flatten(config)
 
 
-def unflatten(flat: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-    """``{dotted_name: value}`` -> ``{group: {field: value}}``."""
-    nested: dict[str, dict[str, Any]] = {}
-    for dotted, value in flat.items():
-        group, _, name = dotted.partition(".")
-        nested.setdefault(group, {})[name] = value
-    return nested
-
-
-def _json_field(default, meta) -> dict[str, Any]:
-    kind = _kind(default)
-    schema: dict[str, Any] = {"description": meta["description"]}
-    bounds = {"minimum": meta.get("ge"), "exclusiveMinimum": meta.get("gt"),
-              "maximum": meta.get("le"), "exclusiveMaximum": meta.get("lt")}
-    bounds = {k: v for k, v in bounds.items() if v is not None}
-    if kind == "bool":
-        schema["type"] = "boolean"
-    elif kind == "str":
-        schema["type"] = "string"
-        if meta.get("choices"):
-            schema["enum"] = list(meta["choices"])
-    elif kind == "int":
-        schema.update(type="integer", **bounds)
-    elif kind == "float":
-        schema.update(type="number", **bounds)
-    else:
-        schema.update(type="array", items={"type": "number", **bounds})
-        if meta.get("length") is not None:
-            schema.update(minItems=meta["length"], maxItems=meta["length"])
-    return schema
+unflatten = schema.unflatten
 
 
 def json_schema() -> dict[str, Any]:
     """JSON Schema of the per-module blocks, generated from the dataclass fields."""
-    return {
-        name: {"type": "object", "additionalProperties": False,
-               "properties": {f.name: _json_field(f.default, f.metadata)
-                              for f in dataclasses.fields(cls)}}
-        for name, cls in GROUPS.items()
-    }
+    return schema.json_schema_of(ModuleConfig)["properties"]
