@@ -3,9 +3,10 @@
 A scenario is YAML, validated against a JSON Schema (field path and allowed range in every
 error) and turned into plain objects: the hardware list for the physics, one
 :class:`~mrr_ftc_nodes.core.params.ModuleConfig` and trajectory per module, and the events.
-The per-module blocks (``nominal``, ``controller``, ``observer``, ``detector``, ``health``)
-are validated by the schema generated from :mod:`mrr_ftc_nodes.core.params`, the same one
-the module node declares its ROS parameters from.
+The per-module blocks (``nominal``, ``controller``, ``observer``, ``detector``, ``health``,
+``input``) are validated by the schema generated from :mod:`mrr_ftc_nodes.core.params`, the
+same one the module node declares its ROS parameters from; the hardware by the schema of
+:mod:`mrr_sim_bridge.physics.hardware`, the same one the physics checks.
 """
 from __future__ import annotations
 
@@ -19,23 +20,15 @@ from typing import Any
 import jsonschema
 import yaml
 
-from mrr_ftc_nodes.core import params
+from mrr_ftc_nodes.core import params, schema
 from mrr_ftc_nodes.core.params import ConfigError, ModuleConfig
 from mrr_ftc_nodes.core.trajectory import SineTrajectory
 from mrr_ftc_nodes.core.trajectory import from_spec as trajectory_from_spec
 from mrr_sim_bridge.loss import KINDS as LOSS_KINDS
 from mrr_sim_bridge.loss import MessageLoss
-from mrr_sim_bridge.physics.hardware import (
-    ActuatorSpec,
-    EncoderSpec,
-    FrictionSpec,
-    LinkSpec,
-    ModuleHardware,
-    TorqueSensorSpec,
-)
+from mrr_sim_bridge.physics.hardware import ModuleHardware
 from mrr_sim_bridge.report import RESERVED_KEYS
 
-MODULE_NAME_PATTERN = "^[a-z][a-z0-9_]{0,31}$"
 # Offline evaluation only (mrr_sim_bridge/baselines.py); the ROS nodes ignore the block.
 EVALUATION_CONTROLLERS = ("ours", "pd", "pid", "computed_torque")
 EVALUATION_DETECTORS = ("ours", "paper_observer", "tracking_error", "gmo")
@@ -45,61 +38,11 @@ def _num(description, **bounds):
     return {"type": "number", "description": description, **bounds}
 
 
-_FRICTION = {
-    "type": "object", "additionalProperties": False,
-    "required": ["viscous", "coulomb", "static", "stribeck"],
-    "properties": {
-        "viscous": _num("B, rotor side [N m s/rad]", minimum=0),
-        "coulomb": _num("F_c [N m]", minimum=0),
-        "static": _num("F_s [N m]", minimum=0),
-        "stribeck": _num("F_tau [s^2/rad^2]", minimum=0),
-    },
-}
-
+_HARDWARE = schema.json_schema_of(ModuleHardware)      # name, link, actuator, sensor, encoder
 _MODULE = {
-    "type": "object", "additionalProperties": False,
-    "required": ["name", "link", "actuator"],
+    **_HARDWARE,
     "properties": {
-        "name": {"type": "string", "pattern": MODULE_NAME_PATTERN,
-                 "description": "module name, also its ROS namespace /mrr/<name>"},
-        "link": {
-            "type": "object", "additionalProperties": False,
-            "required": ["mass", "length", "com", "inertia"],
-            "properties": {
-                "mass": _num("link mass [kg]", exclusiveMinimum=0),
-                "length": _num("joint-to-joint length [m]", exclusiveMinimum=0, maximum=10),
-                "com": _num("joint axis to centre of mass [m]", minimum=0),
-                "inertia": _num("inertia about the COM, joint axis [kg m^2]",
-                                exclusiveMinimum=0),
-            },
-        },
-        "actuator": {
-            "type": "object", "additionalProperties": False,
-            "required": ["rotor_inertia", "gear_ratio", "friction"],
-            "properties": {
-                "rotor_inertia": _num("I_m [kg m^2]", exclusiveMinimum=0),
-                "gear_ratio": _num("gamma [-]", minimum=1),
-                "friction": _FRICTION,
-            },
-        },
-        "torque_sensor": {
-            "type": "object", "additionalProperties": False,
-            "properties": {
-                "gain": _num("eta of eq. (8): tau_J = gain tau_s + offset [-]",
-                             exclusiveMinimum=0),
-                "offset": _num("mu of eq. (8) [N m]", minimum=-1e4, maximum=1e4),
-                "noise_std": _num("white noise on the sensor output [N m]", minimum=0),
-            },
-        },
-        "encoder": {
-            "type": "object", "additionalProperties": False,
-            "properties": {
-                "counts_per_rev": {"type": "integer", "minimum": 0,
-                                   "description": "motor-side counts per turn, 0 = ideal"},
-                "velocity_filter_hz": _num("drive's velocity low-pass, 0 = none [Hz]",
-                                           minimum=0),
-            },
-        },
+        **_HARDWARE["properties"],
         "trajectory": {"type": "object", "required": ["type"],
                        "description": "desired q_d(t): sines, paper_sec5 or paper_sec6"},
         **params.json_schema(),
@@ -281,21 +224,8 @@ def validate(raw: Any) -> None:
 
 
 def _hardware(m: Mapping[str, Any], path: str) -> ModuleHardware:
-    link, act = m["link"], m["actuator"]
-    if link["com"] > link["length"]:
-        raise ConfigError(f"{path}.link.com: must be <= link.length ({link['length']}), "
-                          f"got {link['com']}")
-    return ModuleHardware(
-        name=m["name"],
-        link=LinkSpec(**{k: float(v) for k, v in link.items()}),
-        actuator=ActuatorSpec(rotor_inertia=float(act["rotor_inertia"]),
-                              gear_ratio=float(act["gear_ratio"]),
-                              friction=FrictionSpec(**{k: float(v)
-                                                       for k, v in act["friction"].items()})),
-        torque_sensor=TorqueSensorSpec(**{k: float(v)
-                                          for k, v in m.get("torque_sensor", {}).items()}),
-        encoder=EncoderSpec(**m.get("encoder", {})),
-    )
+    fields = _HARDWARE["properties"]
+    return schema.build_group(ModuleHardware, {k: v for k, v in m.items() if k in fields}, path)
 
 
 def _apply_thresholds(raw: dict) -> None:
@@ -340,9 +270,11 @@ def from_dict(raw: Mapping[str, Any]) -> Scenario:
         names.add(m["name"])
         blocks = {g: m[g] for g in params.GROUPS if g in m}
         traj_spec = dict(m.get("trajectory", {"type": "paper_sec5"}))
+        hardware = _hardware(m, path)
+        config = params.build_module_config(blocks, path)
         modules.append(ModuleSetup(
-            hardware=_hardware(m, path),
-            config=params.build_module_config(blocks, path),
+            hardware=hardware,
+            config=config,
             trajectory=trajectory_from_spec(traj_spec, f"{path}.trajectory"),
             trajectory_spec=traj_spec,
         ))

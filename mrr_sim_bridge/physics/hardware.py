@@ -2,15 +2,24 @@
 
 Frozen dataclasses whose field names are the contract with the scenario file. They model the
 module of the paper: rotor (inertia I_m) -> rigid speed reducer (ratio gamma) -> joint torque
-sensor -> link. Friction follows eq. (4)/(5), the torque sensor eq. (8). The classes do not
-validate themselves on construction; `ModuleHardware.validate(path)` (called by `ChainPlant`)
-raises ValueError naming the offending field, e.g. "modules[1].link.mass: must be > 0, got -1".
+sensor -> link. Friction follows eq. (4)/(5), the torque sensor eq. (8).
+
+Each field is a setting of the one schema (:func:`mrr_ftc_nodes.core.schema.setting`): its
+description and rule are written here once, and give both the scenario file's JSON Schema of
+a module's hardware (:func:`~mrr_ftc_nodes.core.schema.json_schema_of`) and the checks of
+hardware built in code. The classes do not validate themselves on construction;
+`ModuleHardware.validate(path)` (called by `ChainPlant`) raises a ValueError
+(:class:`~mrr_ftc_nodes.core.schema.ConfigError`) naming the offending field, e.g.
+"modules[1].link.mass: must be > 0, got -1".
 """
 from __future__ import annotations
 
 import math
 import numbers
 from dataclasses import dataclass, field
+
+from mrr_ftc_nodes.core.names import MODULE_NAME_PATTERN
+from mrr_ftc_nodes.core.schema import REQUIRED, ConfigError, setting, validate_group
 
 __all__ = [
     "ActuatorSpec",
@@ -33,23 +42,11 @@ def _real(value: object, path: str) -> float:
     return x
 
 
-def _positive(value: object, path: str) -> float:
-    x = _real(value, path)
-    if x <= 0.0:
-        raise ValueError(f"{path}: must be > 0, got {value!r}")
-    return x
-
-
 def _non_negative(value: object, path: str) -> float:
     x = _real(value, path)
     if x < 0.0:
         raise ValueError(f"{path}: must be >= 0, got {value!r}")
     return x
-
-
-def _check_type(value: object, cls: type, path: str) -> None:
-    if not isinstance(value, cls):
-        raise ValueError(f"{path}: must be a {cls.__name__}, got {type(value).__name__}")
 
 
 @dataclass(frozen=True)
@@ -58,67 +55,51 @@ class FrictionSpec:
 
     f(q_dot) = viscous*q_dot + (coulomb + static*exp(-stribeck*q_dot**2))*sat(q_dot),
     sat = sign with sat(0) = 0 (eq. 5). The generalised force on the joint is gamma*f.
-
-    viscous:  B    [N·m·s/rad]
-    coulomb:  F_c  [N·m]
-    static:   F_s  [N·m]   (Stribeck peak above Coulomb; breakaway level is F_c + F_s)
-    stribeck: F_tau [s²/rad²]
+    static is the Stribeck peak above Coulomb; the breakaway level is F_c + F_s.
     """
 
-    viscous: float
-    coulomb: float
-    static: float
-    stribeck: float
+    viscous: float = setting(REQUIRED, "B, rotor side [N m s/rad]", ge=0)
+    coulomb: float = setting(REQUIRED, "F_c [N m]", ge=0)
+    static: float = setting(REQUIRED, "F_s [N m]", ge=0)
+    stribeck: float = setting(REQUIRED, "F_tau [s^2/rad^2]", ge=0)
 
     def validate(self, path: str = "friction") -> None:
-        for name in ("viscous", "coulomb", "static", "stribeck"):
-            _non_negative(getattr(self, name), f"{path}.{name}")
+        validate_group(self, path)
 
 
 @dataclass(frozen=True)
 class LinkSpec:
     """Rigid link of a planar chain (a rod along its local x axis).
 
-    mass:    [kg]   (the rotor of the NEXT module, which sits on this link, is lumped in here)
-    length:  [m]    joint axis to the next joint axis (or to the tip for the last link)
-    com:     [m]    joint axis to the centre of mass, along the link, 0 <= com <= length
-    inertia: [kg·m²] about the COM, around the joint (z) axis
+    The rotor of the NEXT module, which sits on this link, is lumped into its mass; the
+    centre of mass lies on the link, 0 <= com <= length.
     """
 
-    mass: float
-    length: float
-    com: float
-    inertia: float
+    mass: float = setting(REQUIRED, "link mass [kg]", gt=0)
+    length: float = setting(REQUIRED, "joint-to-joint length [m]", gt=0, le=10)
+    com: float = setting(REQUIRED, "joint axis to centre of mass [m]", ge=0)
+    inertia: float = setting(REQUIRED, "inertia about the COM, joint axis [kg m^2]", gt=0)
+
+    def cross_check(self, path: str) -> None:
+        if self.com > self.length:
+            raise ConfigError(f"{path}.com: must be <= length ({path}.com: must be <= "
+                              f"link.length = {self.length!r}), got {self.com!r}")
 
     def validate(self, path: str = "link") -> None:
-        _positive(self.mass, f"{path}.mass")
-        length = _positive(self.length, f"{path}.length")
-        com = _non_negative(self.com, f"{path}.com")
-        if com > length:
-            raise ValueError(f"{path}.com: must be <= length ({length!r}), got {self.com!r}")
-        _positive(self.inertia, f"{path}.inertia")
+        validate_group(self, path)
 
 
 @dataclass(frozen=True)
 class ActuatorSpec:
-    """Motor + rigid speed reducer.
+    """Motor + rigid speed reducer; the rotor angle relative to its housing is gamma*q."""
 
-    rotor_inertia: I_m [kg·m²] about the rotor axis (parallel to the joint axis)
-    gear_ratio:    gamma >= 1 [-]; rotor angle relative to its housing = gamma*q
-    friction:      FrictionSpec of eq. (4)
-    """
-
-    rotor_inertia: float
-    gear_ratio: float
-    friction: FrictionSpec
+    rotor_inertia: float = setting(REQUIRED, "I_m, about the rotor axis (parallel to the "
+                                   "joint axis); 0 = no rotor [kg m^2]", ge=0)
+    gear_ratio: float = setting(REQUIRED, "gamma [-]", ge=1)
+    friction: FrictionSpec = REQUIRED
 
     def validate(self, path: str = "actuator") -> None:
-        _non_negative(self.rotor_inertia, f"{path}.rotor_inertia")
-        gamma = _real(self.gear_ratio, f"{path}.gear_ratio")
-        if gamma < 1.0:
-            raise ValueError(f"{path}.gear_ratio: must be >= 1, got {self.gear_ratio!r}")
-        _check_type(self.friction, FrictionSpec, f"{path}.friction")
-        self.friction.validate(f"{path}.friction")
+        validate_group(self, path)
 
 
 @dataclass(frozen=True)
@@ -126,21 +107,15 @@ class TorqueSensorSpec:
     """Joint torque sensor between gear output and link, eq. (8).
 
     The true coupling torque is tau_J = gain*tau_s + offset, so the sensor OUTPUT is
-    tau_s = (tau_J - offset)/gain + N(0, noise_std²).
-
-    gain:      eta [-], > 0
-    offset:    mu [N·m]
-    noise_std: [N·m] standard deviation of the additive white output noise (per sample)
+    tau_s = (tau_J - offset)/gain + N(0, noise_std²) (noise per sample).
     """
 
-    gain: float = 1.0
-    offset: float = 0.0
-    noise_std: float = 0.0
+    gain: float = setting(1.0, "eta of eq. (8): tau_J = gain tau_s + offset [-]", gt=0)
+    offset: float = setting(0.0, "mu of eq. (8) [N m]", ge=-1e4, le=1e4)
+    noise_std: float = setting(0.0, "white noise on the sensor output [N m]", ge=0)
 
     def validate(self, path: str = "torque_sensor") -> None:
-        _positive(self.gain, f"{path}.gain")
-        _real(self.offset, f"{path}.offset")
-        _non_negative(self.noise_std, f"{path}.noise_std")
+        validate_group(self, path)
 
 
 @dataclass(frozen=True)
@@ -152,41 +127,30 @@ class EncoderSpec:
     position is differenced at every physics step, divided by gamma and passed through a
     first-order low-pass with cut-off velocity_filter_hz (discretised exactly for a held input:
     y += (1 - exp(-2*pi*f_c*dt))*(raw - y)); the filter starts at the initial true velocity.
-
-    counts_per_rev:     counts per motor revolution (after interpolation); 0 = ideal, no
-                        quantization
-    velocity_filter_hz: [Hz] low-pass cut-off; 0 = no filter (raw difference quotient, which
-                        equals the exact velocity when counts_per_rev = 0)
+    With counts_per_rev = 0 and no filter the velocity is the exact one.
     """
 
-    counts_per_rev: int = 1_048_576
-    velocity_filter_hz: float = 200.0
+    counts_per_rev: int = setting(1_048_576, "motor-side counts per turn, 0 = ideal", ge=0)
+    velocity_filter_hz: float = setting(200.0, "drive's velocity low-pass, 0 = none [Hz]",
+                                        ge=0)
 
     def validate(self, path: str = "encoder") -> None:
-        cpr = self.counts_per_rev
-        if isinstance(cpr, bool) or not isinstance(cpr, numbers.Integral) or cpr < 0:
-            raise ValueError(f"{path}.counts_per_rev: must be an integer >= 0, got {cpr!r}")
-        _non_negative(self.velocity_filter_hz, f"{path}.velocity_filter_hz")
+        validate_group(self, path)
 
 
 @dataclass(frozen=True)
 class ModuleHardware:
     """One module: its link (driven by its joint), actuator, torque sensor and encoder."""
 
-    name: str
-    link: LinkSpec
-    actuator: ActuatorSpec
+    name: str = setting(REQUIRED, "module name, also its ROS namespace /mrr/<name>",
+                        pattern=MODULE_NAME_PATTERN)
+    link: LinkSpec = REQUIRED
+    actuator: ActuatorSpec = REQUIRED
     torque_sensor: TorqueSensorSpec = field(default_factory=TorqueSensorSpec)
     encoder: EncoderSpec = field(default_factory=EncoderSpec)
 
     def validate(self, path: str = "module") -> None:
-        if not isinstance(self.name, str) or not self.name:
-            raise ValueError(f"{path}.name: must be a non-empty string, got {self.name!r}")
-        for attr, cls in (("link", LinkSpec), ("actuator", ActuatorSpec),
-                          ("torque_sensor", TorqueSensorSpec), ("encoder", EncoderSpec)):
-            value = getattr(self, attr)
-            _check_type(value, cls, f"{path}.{attr}")
-            value.validate(f"{path}.{attr}")
+        validate_group(self, path)
 
 
 @dataclass(frozen=True)

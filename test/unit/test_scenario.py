@@ -1,4 +1,6 @@
 """Scenario files: the shipped ones load, errors name the field, params files are current."""
+import dataclasses
+import re
 from pathlib import Path
 
 import pytest
@@ -94,3 +96,28 @@ def test_unreadable_and_non_mapping_files(tmp_path):
     bad.write_text("name: [unclosed\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         scenario.load(bad)
+
+
+def _replaced(obj, keys, value):
+    if len(keys) == 1:
+        return dataclasses.replace(obj, **{keys[0]: value})
+    return dataclasses.replace(obj, **{keys[0]: _replaced(getattr(obj, keys[0]), keys[1:],
+                                                           value)})
+
+
+@pytest.mark.parametrize("keys, value", [
+    (("link", "mass"), 0.0), (("link", "length"), 11.0), (("link", "com"), 5.0),
+    (("actuator", "rotor_inertia"), -0.1), (("actuator", "gear_ratio"), 0.9),
+    (("actuator", "friction", "static"), -1.0), (("torque_sensor", "offset"), 2e4),
+    (("torque_sensor", "gain"), 0.0), (("encoder", "counts_per_rev"), -1),
+    (("encoder", "velocity_filter_hz"), -1.0), (("name",), "M1"),
+], ids=lambda v: str(v))
+def test_the_scenario_and_the_physics_refuse_the_same_hardware(keys, value):
+    """One definition (physics/hardware.py): the scenario's JSON Schema and the checks of
+    hardware built in code refuse the same values, naming the same field."""
+    where = re.escape("modules[0]." + ".".join(keys))
+    with pytest.raises(ConfigError, match=where):
+        scenario.from_dict(edit(("modules", 0, *keys), value))
+    hardware = scenario.from_dict(edit(("description",), "")).modules[0].hardware
+    with pytest.raises(ConfigError, match=where):
+        _replaced(hardware, keys, value).validate("modules[0]")
