@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from mrr_ftc_nodes.core import status as st
 from mrr_ftc_nodes.core.controller import AdaptiveController
 from mrr_ftc_nodes.core.detector import FaultDetector
 from mrr_ftc_nodes.core.health import EffectivenessEstimator
@@ -68,10 +69,8 @@ class JointModuleCore:
         t, q, qdot, tau_s = float(t), float(q), float(qdot), float(tau_s)
         reason = self._reject_reason(t, q, qdot, tau_s)
         if reason:
-            self._tau_applied = 0.0
-            self.observer.v = None
-            return ModuleOutput(0.0, self._residual, self.detector.fault, False,
-                                self.health.k_hat, math.nan, math.nan, INVALID_INPUT, reason)
+            return self.reject(reason)
+        self.samples, self.stale, self._reason = self.samples + 1, False, ""
         first = self._t_prev is None
         dt = self.control_period if first else t - self._t_prev
         self._t_prev = t
@@ -94,6 +93,54 @@ class JointModuleCore:
         self._tau_applied = out.tau_c
         return ModuleOutput(out.tau_c, residual, self.detector.fault, rising, k_hat, q_d,
                             out.q_e, OK)
+
+    # --- status: what the node reports ------------------------------------------------
+    samples = 0          # samples offered (step and reject), per instance once counted
+    rejected = 0         # of which refused
+    stale = False        # no measurement for input.timeout (mark_stale), until the next one
+    _reason = ""         # why the last sample was refused, '' when it was accepted
+
+    def reject(self, reason: str) -> ModuleOutput:
+        """Refuse a sample (the caller found it malformed, or :meth:`step` did): zero
+        command, estimates untouched, the observer restarts from the next measured velocity;
+        reported as ERROR with ``reason`` until a sample is accepted."""
+        self.samples, self.rejected, self.stale = self.samples + 1, self.rejected + 1, False
+        self._reason = reason
+        self._tau_applied = 0.0
+        self.observer.v = None
+        return ModuleOutput(0.0, self._residual, self.detector.fault, False,
+                            self.health.k_hat, math.nan, math.nan, INVALID_INPUT, reason)
+
+    def mark_stale(self) -> None:
+        """No measurement for ``input.timeout``: reported STALE until the next sample; the
+        observer restarts from that sample's velocity (the caller commands zero meanwhile)."""
+        self.stale = True
+        self.observer.v = None
+
+    def continue_status(self, previous: JointModuleCore) -> None:
+        """Take over the counters and the stale/refused state of the core this one replaces
+        (a node rebuilds its core when parameters change; its report goes on)."""
+        self.samples, self.rejected = previous.samples, previous.rejected
+        self.stale, self._reason = previous.stale, previous._reason
+
+    def status(self) -> st.Status:
+        """Level, message and values of this module's health (``name`` left to the node)."""
+        if self.stale:
+            level, state = st.STALE, "stale"
+            message = f"no measurement for more than {self.config.input.timeout:g} s"
+        elif self._reason:
+            level, message, state = st.ERROR, self._reason, INVALID_INPUT
+        elif self.detector.fault:
+            level, state = st.WARN, "fault"
+            message = f"actuator fault latched at t = {self.detector.first_detection:.3f} s"
+        elif self.samples == 0:
+            level, message, state = st.OK, "waiting for measurements", "waiting"
+        else:
+            level, message, state = st.OK, "tracking", OK
+        return st.Status(level, message, {
+            "residual": f"{self._residual:.6g}", "threshold": f"{self.detector.threshold:.6g}",
+            "k_hat": f"{self.health.k_hat:.4f}", "state": state,
+            "samples": str(self.samples), "rejected": str(self.rejected)})
 
     @property
     def last_time(self) -> float | None:

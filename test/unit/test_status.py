@@ -1,0 +1,86 @@
+"""The core reports its own status (waiting, tracking, fault, refused input, stale), and one
+helper turns statuses into /diagnostics messages."""
+import math
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticStatus
+
+from mrr_ftc_nodes.core import status as st
+from mrr_ftc_nodes.core.module import INVALID_INPUT, JointModuleCore
+from mrr_ftc_nodes.core.params import build_module_config
+from mrr_ftc_nodes.core.trajectory import paper_sec5
+from mrr_ftc_nodes.diagnostics import diagnostic_array, to_msg
+
+DT = 0.001
+
+
+def core(**detector):
+    cfg = build_module_config({"detector": {"arm_delay": 0.0, **detector},
+                               "input": {"timeout": 0.5}})
+    return JointModuleCore(cfg, paper_sec5(), DT)
+
+
+def test_waiting_then_tracking_with_its_values():
+    c = core()
+    s = c.status()
+    assert (s.level, s.message, s.values["state"], s.values["samples"]) == (
+        st.OK, "waiting for measurements", "waiting", "0")
+    c.step(0.0, 0.0, 0.0, 0.0)
+    s = c.status()
+    assert (s.level, s.message, s.values["state"]) == (st.OK, "tracking", "ok")
+    assert set(s.values) == {"residual", "threshold", "k_hat", "state", "samples", "rejected"}
+    assert s.values["threshold"] == "0.01" and s.values["samples"] == "1"
+
+
+def test_a_rejected_sample_is_an_error_until_one_is_accepted():
+    c = core()
+    c.step(0.0, 0.0, 0.0, 0.0)
+    out = c.reject("encoder: expected name [m1]")
+    assert out.state == INVALID_INPUT and out.tau_c == 0.0 and math.isnan(out.q_d)
+    s = c.status()
+    assert (s.level, s.message, s.values["state"]) == (st.ERROR, "encoder: expected name [m1]",
+                                                      INVALID_INPUT)
+    c.step(0.001, math.nan, 0.0, 0.0)                 # refused by the core itself
+    assert c.status().message == "q is not finite (nan)"
+    c.step(0.002, 0.0, 0.0, 0.0)
+    assert c.status().level == st.OK
+    assert (c.samples, c.rejected) == (4, 2)
+
+
+def test_stale_until_the_next_sample_and_fault_is_warn():
+    c = core(threshold=0.05)
+    c.step(0.0, 0.0, 0.0, 0.0)
+    c.mark_stale()
+    s = c.status()
+    assert (s.level, s.values["state"]) == (st.STALE, "stale")
+    assert s.message == "no measurement for more than 0.5 s"
+    c.step(0.001, 0.0, 0.0, 0.0)
+    assert not c.stale and c.status().level == st.OK
+    c.step(0.002, 0.0, 5.0, 0.0)                      # velocity the observer did not expect
+    s = c.status()
+    assert (s.level, s.values["state"]) == (st.WARN, "fault")
+    assert s.message == "actuator fault latched at t = 0.002 s"
+
+
+def test_a_rebuilt_core_continues_the_report():
+    old = core()
+    old.step(0.0, 0.0, 0.0, 0.0)
+    old.reject("bad")
+    new = core()
+    new.continue_status(old)
+    s = new.status()
+    assert (s.level, s.values["samples"], s.values["rejected"]) == (st.ERROR, "2", "1")
+
+
+def test_statuses_become_diagnostic_messages():
+    status = st.Status(st.STALE, "no data", {"step": 3, "rate": 1.5}).named("mrr/m1", "m1")
+    msg = to_msg(status)
+    assert msg.level == DiagnosticStatus.STALE
+    assert (msg.name, msg.hardware_id, msg.message) == ("mrr/m1", "m1", "no data")
+    assert [(kv.key, kv.value) for kv in msg.values] == [("step", "3"), ("rate", "1.5")]
+    array = diagnostic_array([st.Status(level, "") for level in (st.OK, st.WARN, st.ERROR)],
+                             stamp=Time(sec=7))
+    assert [s.level for s in array.status] == [DiagnosticStatus.OK, DiagnosticStatus.WARN,
+                                               DiagnosticStatus.ERROR]
+    assert array.header.stamp.sec == 7
+
