@@ -9,99 +9,47 @@ Started once per module, in the namespace ``/mrr/<module>``::
 It subscribes only to its own ``encoder`` and ``torque`` (and ``/clock``), and publishes
 ``command`` (stamped with the measurement it answers), ``fault`` (latched, on change and as a
 heartbeat), ``residual`` and ``/diagnostics``. Every controller, observer, detector, health and
-trajectory setting is a ROS parameter declared from the single schema in
-:mod:`mrr_ftc_nodes.core.params`, with its description and range; a value the schema refuses
-stops the node at start-up with the parameter's name and allowed range, and is refused when
-set at run time. Parameters set at run time rebuild the core's configuration (estimates and
-detector state start afresh).
+trajectory setting is a ROS parameter declared (:mod:`mrr_ftc_nodes.ros_params`) from the
+single schema of :mod:`mrr_ftc_nodes.core.params` and :mod:`mrr_ftc_nodes.core.node_config`,
+with its description and range; a value the schema or one of its rules refuses stops the
+node at start-up with the parameter's name and the rule, and is refused when set at run
+time. Parameters set at run time rebuild the core's configuration (estimates and detector
+state start afresh; the counters of the report go on).
+
+The node holds no control or health logic: the core steps, rejects, goes stale and reports
+its status; the node moves messages and publishes.
 """
 from __future__ import annotations
 
-import math
-import re
 import sys
 import time
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import (
-    InvalidParameterTypeException,
-    InvalidParameterValueException,
-    ParameterException,
-    ParameterUninitializedException,
-)
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
-from mrr_ftc_nodes import protocol
+from mrr_ftc_nodes import node_main, protocol, ros_params
 from mrr_ftc_nodes.core import params
+from mrr_ftc_nodes.core import status as st
 from mrr_ftc_nodes.core.module import OK, JointModuleCore
+from mrr_ftc_nodes.core.names import MODULE_NAME, MODULE_NAME_PATTERN
+from mrr_ftc_nodes.core.node_config import NODE_PARAMS, NODE_SPECS, NodeSetup, build_node_setup
 from mrr_ftc_nodes.core.params import ConfigError
-from mrr_ftc_nodes.core.trajectory import TRAJECTORY_TYPES, from_spec
-from mrr_ftc_nodes.share import configure_dds
+from mrr_ftc_nodes.core.schema import spec
+from mrr_ftc_nodes.diagnostics import diagnostic_array
 from mrr_ftc_nodes.state_store import EventLog, read_state, write_state
 
-MODULE_NAME = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
 HEARTBEAT_PERIOD_S = 1.0
-_BIG = 1e300
+MODULE_SPEC = spec("module", "", "module name; the node runs in /mrr/<module>", read_only=True,
+                   pattern=MODULE_NAME_PATTERN)
+SPECS = (*params.parameter_specs(), *NODE_SPECS)     # every setting but the module name
 
-# Node-level settings that are not part of the core's ModuleConfig.
-NODE_PARAMS = {
-    "control_rate": (1000.0, "module control rate, sets the adaptation step [Hz]",
-                     {"gt": 0.0, "le": 100000.0}),
-    "trajectory.type": ("paper_sec5", "desired trajectory: " + ", ".join(TRAJECTORY_TYPES),
-                        {"choices": TRAJECTORY_TYPES}),
-    "trajectory.amplitudes": ((1.0, -0.5), "sines: amplitudes a_k [rad]", {}),
-    "trajectory.omegas": ((1.0, 2.0), "sines: angular frequencies omega_k [rad/s]",
-                          {"ge": 0.0}),
-    "trajectory.phases": ((), "sines: phases phi_k [rad], empty = all zero", {}),
-    "trajectory.offset": (0.0, "sines: constant offset [rad]", {}),
-    "trajectory.amplitude": (0.2, "paper_sec6: amplitude A [rad]", {}),
-    "state_file": ("", "JSON snapshot of the learned and detected state, resumed at start "
-                   "('' = off)", {}),
-    "state_period": (1.0, "how often the snapshot is written, and at every flag change [s]",
-                     {"gt": 0.0}),
-    "event_log": ("", "JSON-lines log of every fault-flag change ('' = off)", {}),
-}
-
-
-def _descriptor(name: str, default, meta) -> ParameterDescriptor:
-    rng = params.range_text(meta, default)
-    desc = ParameterDescriptor(name=name, description=f"{meta.get('description', '')} "
-                                                      f"(allowed: {rng})")
-    lo = meta.get("ge", meta.get("gt"))
-    hi = meta.get("le", meta.get("lt"))
-    if isinstance(default, bool) or isinstance(default, str | tuple):
-        return desc
-    if lo is None and hi is None:
-        return desc
-    if isinstance(default, int):
-        desc.integer_range = [IntegerRange(from_value=int(lo if lo is not None else -2**62),
-                                           to_value=int(hi if hi is not None else 2**62),
-                                           step=0)]
-    else:
-        desc.floating_point_range = [FloatingPointRange(
-            from_value=float(lo if lo is not None else -_BIG),
-            to_value=float(hi if hi is not None else _BIG), step=0.0)]
-    return desc
-
-
-def _ros_value(default):
-    """A declare_parameter default; empty arrays need an explicit type."""
-    if isinstance(default, tuple):
-        return Parameter.Type.DOUBLE_ARRAY if not default else [float(v) for v in default]
-    return default
+__all__ = ["NODE_PARAMS", "JointModuleNode", "main"]
 
 
 class JointModuleNode(Node):
@@ -114,23 +62,21 @@ class JointModuleNode(Node):
         super().__init__("joint_module", namespace=protocol.namespace(module), **node_kwargs)
         self.module = module
         self.resumed = False
-        self._declare_parameters()
-        self.core = self._build_core()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        ros_params.declare(self, [MODULE_SPEC], describe_allowed=False,
+                           defaults={"module": module})
+        self.setup = build_node_setup(ros_params.declare(self, SPECS))
+        self.core = self._core_of(self.setup)
+        ros_params.add_on_set_check(self, SPECS, self._check_change)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
-        self._state_file = self.get_parameter("state_file").value
-        self._event_log = (EventLog(self.get_parameter("event_log").value)
-                           if self.get_parameter("event_log").value else None)
+        node = self.setup.node
+        self._state_file = node.state_file
+        self._event_log = EventLog(node.event_log) if node.event_log else None
         self._resume()
         self._pending: dict[int, list] = {}     # stamp key -> [encoder msg, torque msg]
-        self.stale = False
         self._last_sample_wall = None
+        self._accepting = True            # the last sample was accepted (or none came yet)
         self._fault_published: bool | None = None
-        self._last = None
-        self.samples = 0
-        self.rejected = 0
-        self._last_reason = ""
         self._cmd_pub = self.create_publisher(JointState, protocol.COMMAND,
                                               protocol.COMMAND_QOS)
         self._fault_pub = self.create_publisher(Bool, protocol.FAULT, protocol.LATCHED_QOS)
@@ -148,83 +94,41 @@ class JointModuleNode(Node):
                           clock=steady)
         self.create_timer(self.core.control_period, self._check_stale, clock=steady)
         if self._state_file:
-            self.create_timer(self.get_parameter("state_period").value, self._save_state,
-                              clock=steady)
+            self.create_timer(node.state_period, self._save_state, clock=steady)
         self._publish_fault(force=True)
         self.get_logger().info(f"module {module}: ready, threshold "
                                f"{self.core.detector.threshold:g} rad/s")
 
+    # the core's report, for tests and tools
+    @property
+    def stale(self) -> bool:
+        return self.core.stale
+
+    @property
+    def samples(self) -> int:
+        return self.core.samples
+
+    @property
+    def rejected(self) -> int:
+        return self.core.rejected
+
     # --- parameters -------------------------------------------------------------------
-    def _declare_parameters(self) -> None:
-        self.declare_parameter("module", self.module, ParameterDescriptor(
-            name="module", description="module name; the node runs in /mrr/<module>",
-            read_only=True))
-        self._core_names = []
-        for name, default, meta in params.parameter_specs():
-            self._declare(name, default, meta)
-            self._core_names.append(name)
-        for name, (default, text, meta) in NODE_PARAMS.items():
-            self._declare(name, default, {"description": text, **meta})
-
-    def _declare(self, name: str, default, meta) -> None:
-        try:
-            self.declare_parameter(name, _ros_value(default), _descriptor(name, default, meta))
-        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
-            given = self._parameter_overrides.get(name)
-            value = given.value if given is not None else "?"
-            raise ConfigError(f"{name}: must be {params.range_text(meta, default)}, got {value!r}"
-                              ) from exc
-
-    def _value(self, name: str):
-        try:
-            return self.get_parameter(name).value
-        except ParameterUninitializedException:
-            return ()          # an array left at its empty default
-
-    def _values(self, overrides: dict | None = None) -> dict:
-        values = {name: self._value(name) for name in (*self._core_names, *NODE_PARAMS)}
-        values.update(overrides or {})
-        return {k: (tuple(v) if isinstance(v, list | tuple) or hasattr(v, "tolist") else v)
-                for k, v in values.items()}
-
     @staticmethod
-    def _trajectory_spec(values: dict) -> dict:
-        kind = values["trajectory.type"]
-        if kind == "paper_sec6":
-            return {"type": kind, "amplitude": values["trajectory.amplitude"]}
-        if kind == "sines":
-            amps, omegas = values["trajectory.amplitudes"], values["trajectory.omegas"]
-            phases = values["trajectory.phases"] or (0.0,) * len(amps)
-            if not len(amps) == len(omegas) == len(phases):
-                raise ConfigError("trajectory.amplitudes, trajectory.omegas, trajectory.phases:"
-                                  f" need equal lengths, got {len(amps)}, {len(omegas)}, "
-                                  f"{len(phases)}")
-            return {"type": kind, "terms": [list(t) for t in zip(amps, omegas, phases,
-                                                                   strict=True)],
-                    "offset": values["trajectory.offset"]}
-        return {"type": kind}
+    def _core_of(setup: NodeSetup) -> JointModuleCore:
+        return JointModuleCore(setup.module, setup.trajectory, setup.control_period)
 
-    def _core_from(self, values: dict) -> JointModuleCore:
-        config = params.build_module_config(
-            params.unflatten({k: values[k] for k in self._core_names}), "")
-        trajectory = from_spec(self._trajectory_spec(values), "trajectory")
-        rate = values["control_rate"]
-        if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
-            raise ConfigError(f"control_rate: must be > 0 Hz, got {rate!r}")
-        return JointModuleCore(config, trajectory, 1.0 / rate)
+    def _values(self) -> dict:
+        return ros_params.current(self, [s.name for s in SPECS])
 
-    def _build_core(self) -> JointModuleCore:
-        return self._core_from(self._values())
-
-    def _on_set_parameters(self, changed: list[Parameter]) -> SetParametersResult:
-        try:
-            self._core_from(self._values({p.name: p.value for p in changed}))
-        except ConfigError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
+    def _check_change(self, changed: dict) -> str:
+        """On-set: the complete configuration with the changes must pass every rule."""
+        build_node_setup({**self._values(), **changed})
+        return ""
 
     def _after_set_parameters(self, changed: list[Parameter]) -> None:
-        self.core = self._core_from(self._values())
+        self.setup = build_node_setup(self._values())
+        previous, self.core = self.core, self._core_of(self.setup)
+        self.core.continue_status(previous)
         self.get_logger().info("parameters changed (" + ", ".join(p.name for p in changed)
                                + "): core rebuilt")
         self._publish_fault(force=True)
@@ -248,8 +152,7 @@ class JointModuleNode(Node):
     def _step(self, enc: JointState, torque: WrenchStamped) -> None:
         stamp = enc.header.stamp
         self._last_sample_wall = time.monotonic()
-        if self.stale:
-            self.stale = False
+        if self.core.stale:
             t_new = protocol.from_stamp(stamp)
             if self.core.last_time is not None and t_new <= self.core.last_time:
                 # the simulation (or the drive) restarted its clock while we were stale
@@ -258,33 +161,24 @@ class JointModuleNode(Node):
                                        "before the last one: new time base, estimates kept")
             else:
                 self.get_logger().info("measurements are back: leaving the stale state")
-        reason = ""
         if list(enc.name) != [self.module] or len(enc.position) != 1 or len(enc.velocity) != 1:
-            reason = (f"encoder: expected name [{self.module}] with one position and one "
-                      f"velocity, got name {list(enc.name)}")
-        if reason:
-            out = None
-            self.core.step(math.nan, math.nan, math.nan, math.nan)
+            out = self.core.reject(f"encoder: expected name [{self.module}] with one position "
+                                   f"and one velocity, got name {list(enc.name)}")
         else:
             out = self.core.step(protocol.from_stamp(stamp), enc.position[0], enc.velocity[0],
                                  torque.wrench.torque.z)
-            reason = out.reason
-        self.samples += 1
-        tau = out.tau_c if out is not None else 0.0
-        self._cmd_pub.publish(protocol.command_msg(self.module, stamp, tau))
-        if out is not None and out.state == OK:
+        self._cmd_pub.publish(protocol.command_msg(self.module, stamp, out.tau_c))
+        accepted = out.state == OK
+        if accepted:
             self._residual_pub.publish(protocol.residual_msg(
                 self.module, stamp, residual=out.residual,
                 threshold=self.core.detector.threshold, k_hat=out.k_hat, q_d=out.q_d,
                 q=enc.position[0], tau_c=out.tau_c, tau_s=torque.wrench.torque.z,
                 fault=float(out.fault)))
-        changed_state = bool(reason) != bool(self._last_reason)
-        if reason:
-            self.rejected += 1
-            self.get_logger().error(f"sample rejected: {reason}", throttle_duration_sec=1.0)
-        self._last_reason = reason
-        self._last = out
-        if out is not None and out.fault_rising:
+        else:
+            self.get_logger().error(f"sample rejected: {out.reason}", throttle_duration_sec=1.0)
+        changed_state, self._accepting = accepted != self._accepting, accepted
+        if out.fault_rising:
             self.get_logger().warn(f"FAULT detected at t = {protocol.from_stamp(stamp):.3f} s,"
                                    f" |e| = {abs(out.residual):.4g} rad/s > "
                                    f"{self.core.detector.threshold:g}")
@@ -300,15 +194,14 @@ class JointModuleNode(Node):
     # --- robustness -------------------------------------------------------------------
     def _check_stale(self) -> None:
         """Safe state when measurements stop: zero command, diagnostics STALE."""
-        if self._last_sample_wall is None or self.stale:
+        if self._last_sample_wall is None or self.core.stale:
             return
-        if time.monotonic() - self._last_sample_wall > self.core.config.input.timeout:
-            self.stale = True
-            self.core.observer.v = None          # restart from the measured velocity
+        timeout = self.core.config.input.timeout
+        if time.monotonic() - self._last_sample_wall > timeout:
+            self.core.mark_stale()
             self._cmd_pub.publish(protocol.command_msg(self.module,
                                                        self.get_clock().now().to_msg(), 0.0))
-            self.get_logger().error(f"no measurement for {self.core.config.input.timeout:g} s:"
-                                    " zero command (stale)")
+            self.get_logger().error(f"no measurement for {timeout:g} s: zero command (stale)")
             self._publish_diagnostics()
 
     def _resume(self) -> None:
@@ -342,7 +235,7 @@ class JointModuleNode(Node):
         self._event_log.append({
             "module": self.module, "event": "fault_raised" if core.detector.fault
             else "fault_cleared", "t": t, "wall_time": time.time(),
-            "residual": out.residual if out is not None else None,
+            "residual": out.residual,
             "threshold": core.detector.threshold, "k_hat": core.health.k_hat})
 
     # --- reports ----------------------------------------------------------------------
@@ -358,33 +251,13 @@ class JointModuleNode(Node):
         self._publish_fault(force=True)
         self._publish_diagnostics()
 
-    def diagnostic_status(self) -> DiagnosticStatus:
-        core = self.core
-        if self.stale:
-            level, state = DiagnosticStatus.STALE, "stale"
-            message = f"no measurement for more than {core.config.input.timeout:g} s"
-        elif self._last_reason:
-            level, message, state = DiagnosticStatus.ERROR, self._last_reason, "invalid_input"
-        elif core.detector.fault:
-            level, state = DiagnosticStatus.WARN, "fault"
-            message = f"actuator fault latched at t = {core.detector.first_detection:.3f} s"
-        elif self.samples == 0:
-            level, message, state = DiagnosticStatus.OK, "waiting for measurements", "waiting"
-        else:
-            level, message, state = DiagnosticStatus.OK, "tracking", "ok"
-        residual = self._last.residual if self._last is not None else 0.0
-        values = {"residual": f"{residual:.6g}", "threshold": f"{core.detector.threshold:.6g}",
-                  "k_hat": f"{core.health.k_hat:.4f}", "state": state,
-                  "samples": str(self.samples), "rejected": str(self.rejected)}
-        return DiagnosticStatus(level=level, name=f"mrr/{self.module}", message=message,
-                                hardware_id=self.module,
-                                values=[KeyValue(key=k, value=v) for k, v in values.items()])
+    def statuses(self) -> list[st.Status]:
+        """What the node reports on /diagnostics: the core's status."""
+        return [self.core.status().named(f"mrr/{self.module}", self.module)]
 
     def _publish_diagnostics(self) -> None:
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [self.diagnostic_status()]
-        self._diag_pub.publish(msg)
+        self._diag_pub.publish(diagnostic_array(self.statuses(),
+                                                self.get_clock().now().to_msg()))
 
 
 def _module_from_args(context) -> str:
@@ -398,23 +271,8 @@ def _module_from_args(context) -> str:
 
 
 def main(args: list[str] | None = None) -> int:
-    configure_dds()
-    rclpy.init(args=args)
-    node = None
-    try:
-        module = _module_from_args(rclpy.get_default_context())
-        node = JointModuleNode(module)
-        rclpy.spin(node)
-    except (ConfigError, ParameterException) as exc:
-        print(f"joint_module: error: {exc}", file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return node_main.run("joint_module", lambda: JointModuleNode(
+        _module_from_args(rclpy.get_default_context())), args)
 
 
 if __name__ == "__main__":

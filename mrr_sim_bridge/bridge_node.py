@@ -17,8 +17,11 @@ A module is noticed lost through the liveliness of its command writer (lease
 ``protocol.LIVELINESS_LEASE_S``) and live once that writer is alive and the bridge's encoder
 and torque writers matched its readers (:class:`~mrr_sim_bridge.bridge_core.LiveSet`).
 
-Run-time changes: parameters ``fault.<module>`` (K_tau, 0..1) and ``payload_mass`` (kg),
-e.g. through the SetParameters service of ``/mrr/sim_bridge``; applied at the next step.
+Parameters: declared from :mod:`~mrr_sim_bridge.bridge_params` (the schema) through
+:mod:`mrr_ftc_nodes.ros_params`. Run-time changes: ``fault.<module>`` (K_tau, 0..1) and
+``payload_mass`` (kg), e.g. through the SetParameters service of ``/mrr/sim_bridge``; applied
+at the next step. Health: one status on ``/diagnostics`` (through
+:mod:`mrr_ftc_nodes.diagnostics`).
 
     python -m mrr_sim_bridge.bridge_node --ros-args -p scenario:=config/scenarios/paper_sec5.yaml
 """
@@ -28,36 +31,27 @@ import datetime
 import sys
 import time
 
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    ParameterDescriptor,
-    ParameterType,
-    SetParametersResult,
-)
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from mrr_ftc_nodes import protocol
+from mrr_ftc_nodes import node_main, protocol, ros_params
+from mrr_ftc_nodes.core import status as st
 from mrr_ftc_nodes.core.params import ConfigError
-from mrr_ftc_nodes.share import configure_dds
+from mrr_ftc_nodes.core.schema import build_group
+from mrr_ftc_nodes.diagnostics import diagnostic_array
 from mrr_ftc_nodes.state_store import write_state
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.bridge_core import EVENT_TOL_S, BridgeCore, LiveSet, Phase, StepSamples
 from mrr_sim_bridge.bridge_params import (
     FAULT_PREFIX,
     PARAMETERS,
-    ParamSpec,
-    check_choice,
+    BridgeConfig,
     runtime_parameters,
 )
 
@@ -74,19 +68,6 @@ def _wall_str(wall_time: float) -> str:
     return datetime.datetime.fromtimestamp(wall_time).strftime("%H:%M:%S.%f")[:-3]
 
 
-def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """The ParameterDescriptor of a schema entry (description, read_only, range)."""
-    d = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-    if spec.choices:
-        d.additional_constraints = f"one of: {', '.join(spec.choices)}"
-    if spec.low is not None and isinstance(spec.default, float):
-        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
-                                                     to_value=float(spec.high), step=0.0)]
-    if spec.string_array:
-        d.type = ParameterType.PARAMETER_STRING_ARRAY
-    return d
-
-
 class BridgeNode(Node):
     """The simulation bridge; ``core`` (BridgeCore), ``summary`` and ``done`` for tests.
 
@@ -97,28 +78,20 @@ class BridgeNode(Node):
     def __init__(self, *, scenario: scenario_mod.Scenario | None = None, record: bool = False,
                  **kwargs):
         super().__init__(NODE_NAME, namespace=NAMESPACE, **kwargs)
-        p = self._declare_static(scenario)
-        self.scenario = scenario if scenario is not None else scenario_mod.load(p["scenario"])
-        for spec in runtime_parameters(self.scenario):
-            self._declare(spec)
-        spec = next(s for s in PARAMETERS if s.string_array)    # wait_for_modules
-        wait_for = tuple(self._declare(spec, list(self.scenario.names)))
-        unknown = [m for m in wait_for if m not in self.scenario.names]
-        if unknown:
-            raise ConfigError(f"wait_for_modules: {', '.join(unknown)} not in the scenario "
-                              f"({', '.join(self.scenario.names)})")
+        self.scenario, self.config = self._declare_parameters(scenario)
+        cfg = self.config
         try:
-            self.core = BridgeCore(self.scenario, mode=p["mode"], policy=p["detach_policy"],
-                                   step_timeout=p["step_timeout"], duration=p["duration"],
+            self.core = BridgeCore(self.scenario, mode=cfg.mode, policy=cfg.detach_policy,
+                                   step_timeout=cfg.step_timeout, duration=cfg.duration,
                                    record=record)
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
-        self.wait_for = wait_for
-        self.start_timeout = p["start_timeout"]
-        self.realtime_factor = p["realtime_factor"]
-        self.exit_on_done = p["exit_on_done"]
-        self.summary_file = p["summary_file"]
-        self.clock_period = p["clock_period"]
+        self.wait_for = cfg.wait_for_modules
+        self.start_timeout = cfg.start_timeout
+        self.realtime_factor = cfg.realtime_factor
+        self.exit_on_done = cfg.exit_on_done
+        self.summary_file = cfg.summary_file
+        self.clock_period = cfg.clock_period
         self._clock_t: float | None = None
         self.done = False
         self.summary: dict | None = None
@@ -150,7 +123,8 @@ class BridgeNode(Node):
                 protocol.COMMAND_QOS,
                 event_callbacks=SubscriptionEventCallbacks(
                     liveliness=self._liveliness_cb(m), use_default_callbacks=False))
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        ros_params.add_on_set_check(self, (*PARAMETERS, *runtime_parameters(self.scenario)),
+                                    self._apply_changes)
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._kick = self.create_guard_condition(self._on_kick)
@@ -167,7 +141,7 @@ class BridgeNode(Node):
             f"({', '.join(self.scenario.names)}), {self.scenario.control_rate:g} Hz control, "
             f"{self.scenario.physics_rate:g} Hz physics, {self.core.n_steps} steps, mode "
             f"{self.core.mode}, detach_policy {self.core.policy}; waiting for "
-            f"{', '.join(wait_for)}")
+            f"{', '.join(self.wait_for)}")
 
     def destroy_node(self) -> None:
         core = getattr(self, "core", None)
@@ -176,42 +150,32 @@ class BridgeNode(Node):
         super().destroy_node()
 
     # ------------------------------------------------------------------ parameters
-    def _declare_static(self, scenario) -> dict:
-        out = {}
-        for spec in PARAMETERS:
-            if spec.string_array:     # default from the scenario: declared once it is loaded
-                continue
-            value = self._declare(spec)
-            reason = check_choice(spec, value)
-            if reason:
-                raise ConfigError(reason)
-            out[spec.name] = value
-        if scenario is None and not out["scenario"]:
+    def _declare_parameters(self, scenario) -> tuple[scenario_mod.Scenario, BridgeConfig]:
+        """Declare every parameter from the schema and read back the config; the scenario
+        (given, or loaded from the parameter) names the runtime parameters and gives the
+        default of wait_for_modules."""
+        wait = "wait_for_modules"
+        values = ros_params.declare(self, [s for s in PARAMETERS if s.name != wait],
+                                    describe_allowed=False)
+        if scenario is None and not values["scenario"]:
             raise ConfigError("scenario: parameter required (path of a scenario YAML), e.g. "
                               "--ros-args -p scenario:=config/scenarios/paper_sec5.yaml")
-        return out
+        if scenario is None:
+            scenario = scenario_mod.load(values["scenario"])
+        ros_params.declare(self, runtime_parameters(scenario), describe_allowed=False)
+        values |= ros_params.declare(self, [s for s in PARAMETERS if s.name == wait],
+                                     describe_allowed=False, defaults={wait: scenario.names})
+        config = build_group(BridgeConfig, values, "")
+        config.check_modules(scenario.names)
+        return scenario, config
 
-    def _declare(self, spec: ParamSpec, default=None):
-        """Declare from the schema; an integer override of a float parameter is taken as a
-        float (``-p duration:=10``); a refused value becomes a ConfigError naming it."""
-        default = spec.default if default is None else default
-        given = self._parameter_overrides.get(spec.name)
-        if isinstance(default, float) and given is not None \
-                and given.type_ is Parameter.Type.INTEGER:
-            self._parameter_overrides[spec.name] = Parameter(spec.name, value=float(given.value))
-        try:
-            return self.declare_parameter(spec.name, default, descriptor(spec)).value
-        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
-            value = given.value if given is not None else default
-            rule = (f"in [{spec.low:g}, {spec.high:g}]" if spec.low is not None
-                    else f"of type {type(default).__name__}")
-            raise ConfigError(f"{spec.name}: must be {rule}, got {value!r}") from exc
-
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+    def _apply_changes(self, changed: dict) -> str:
+        """On-set, after the schema check: the core's own checks, then every change at once
+        (applied at the next step)."""
         core = self.core
         actions = []
-        for prm in params:
-            name, value = prm.name, prm.value
+        for name, value in changed.items():
+            reason = ""
             if name.startswith(FAULT_PREFIX):
                 module = name[len(FAULT_PREFIX):]
                 reason = core.check_fault(module, value)
@@ -220,20 +184,16 @@ class BridgeNode(Node):
                 reason = core.check_payload(value)
                 actions.append(lambda v=value: core.request_payload(v))
             elif name == "step_timeout":
-                reason = "" if isinstance(value, float) and value > 0.0 else \
-                    f"step_timeout: must be > 0 s, got {value!r}"
                 actions.append(lambda v=value: setattr(core, "step_timeout", v))
-            else:
-                reason = ""
             if reason:
-                return SetParametersResult(successful=False, reason=reason)
+                return reason
         for action in actions:
             action()
-        for prm in params:
-            if prm.name.startswith(FAULT_PREFIX) or prm.name == "payload_mass":
-                self.get_logger().info(f"{prm.name} := {prm.value} from step {core.k + 1} "
+        for name, value in changed.items():
+            if name.startswith(FAULT_PREFIX) or name == "payload_mass":
+                self.get_logger().info(f"{name} := {value} from step {core.k + 1} "
                                        f"(t_sim {core.t + core.dt:.3f} s)")
-        return SetParametersResult(successful=True)
+        return ""
 
     # ------------------------------------------------------------------ callbacks
     def _liveliness_cb(self, module: str):
@@ -444,60 +404,43 @@ class BridgeNode(Node):
         if now > w0 and core.phase is not Phase.WAITING:
             self._steps_per_s = (core.k - k0) / (now - w0)
         self._diag_mark = (core.k, now)
+        self._diag_pub.publish(diagnostic_array(self.statuses(foreign),
+                                                self.get_clock().now().to_msg()))
+
+    def statuses(self, foreign: list[str]) -> list[st.Status]:
+        """The bridge's status for /diagnostics."""
+        core = self.core
         missing = [m for m in core.plant_names if m not in core.live]
         counters = {m: c.as_dict() for m, c in core.counters.items()}
-        level = DiagnosticStatus.OK
+        level = st.OK
         message = core.phase.value
         if missing or core.detached:
-            level = DiagnosticStatus.WARN
+            level = st.WARN
             message += f"; not live: {', '.join(missing + core.detached)}"
         if foreign:
-            level = DiagnosticStatus.ERROR
+            level = st.ERROR
             message += f"; another publisher on {', '.join(foreign)}"
-        values = [("step", core.k), ("sim_time_s", f"{core.t:.6f}"),
-                  ("steps_per_s", f"{self._steps_per_s:.1f}"),
-                  ("mode", core.mode), ("detach_policy", core.policy),
-                  ("live", ",".join(sorted(core.live))),
-                  ("attached", ",".join(core.attached)),
-                  ("probation", ",".join(sorted(core.probation))),
-                  ("locked", ",".join(m for m, v in core.locked.items() if v)),
-                  ("detached", ",".join(core.detached)),
-                  ("reconfigurations", len(core.reconfigurations)),
-                  ("payload_mass_kg", core.payload_mass)]
-        values += [(f"{m}.k_tau", core.k_true[m]) for m in core.names]
-        values += [(f"{m}.{k}", v) for m, c in counters.items() for k, v in c.items()]
-        status = DiagnosticStatus(level=level, name=NODE_NAME, message=message,
-                                  hardware_id=f"sim:{self.scenario.name}",
-                                  values=[KeyValue(key=k, value=str(v)) for k, v in values])
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
+        values = {"step": core.k, "sim_time_s": f"{core.t:.6f}",
+                  "steps_per_s": f"{self._steps_per_s:.1f}",
+                  "mode": core.mode, "detach_policy": core.policy,
+                  "live": ",".join(sorted(core.live)),
+                  "attached": ",".join(core.attached),
+                  "probation": ",".join(sorted(core.probation)),
+                  "locked": ",".join(m for m, v in core.locked.items() if v),
+                  "detached": ",".join(core.detached),
+                  "reconfigurations": len(core.reconfigurations),
+                  "payload_mass_kg": core.payload_mass}
+        values |= {f"{m}.k_tau": core.k_true[m] for m in core.names}
+        values |= {f"{m}.{k}": v for m, c in counters.items() for k, v in c.items()}
+        hardware_id = f"sim:{self.scenario.name}"
+        return [st.Status(level, message, values).named(NODE_NAME, hardware_id)]
 
 
 def main(args=None) -> int:
     """``python -m mrr_sim_bridge.bridge_node --ros-args -p scenario:=FILE``."""
-    configure_dds()
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = BridgeNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not (node.done and node.exit_on_done):
-            executor.spin_once(timeout_sec=0.1)
-    except ConfigError as exc:
-        rclpy.logging.get_logger(NODE_NAME).error(str(exc))
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return node_main.run(NODE_NAME, BridgeNode, args,
+                         done=lambda node: node.done and node.exit_on_done)
 
 
 if __name__ == "__main__":
     sys.exit(main())
-

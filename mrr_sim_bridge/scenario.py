@@ -22,7 +22,7 @@ import yaml
 
 from mrr_ftc_nodes.core import params, schema
 from mrr_ftc_nodes.core.params import ConfigError, ModuleConfig
-from mrr_ftc_nodes.core.trajectory import SineTrajectory
+from mrr_ftc_nodes.core.trajectory import SineTrajectory, spec_parameters
 from mrr_ftc_nodes.core.trajectory import from_spec as trajectory_from_spec
 from mrr_sim_bridge.loss import KINDS as LOSS_KINDS
 from mrr_sim_bridge.loss import MessageLoss
@@ -325,18 +325,6 @@ def load(path: str | Path) -> Scenario:
     return from_dict(load_raw(path))
 
 
-def _trajectory_parameters(spec: Mapping[str, Any]) -> dict:
-    kind = spec.get("type", "paper_sec5")
-    if kind == "paper_sec6":
-        return {"type": kind, "amplitude": float(spec.get("amplitude", 0.2))}
-    if kind == "sines":
-        terms = [list(t) + [0.0] * (3 - len(t)) for t in spec["terms"]]
-        return {"type": kind, "amplitudes": [float(t[0]) for t in terms],
-                "omegas": [float(t[1]) for t in terms], "phases": [float(t[2]) for t in terms],
-                "offset": float(spec.get("offset", 0.0))}
-    return {"type": kind}
-
-
 def module_parameters(scen: Scenario, name: str) -> dict:
     """The ROS parameters of module ``name``'s node for this scenario (nested mapping).
 
@@ -351,7 +339,7 @@ def module_parameters(scen: Scenario, name: str) -> dict:
             nested.setdefault(group, {})[key] = (
                 [float(v) for v in value] if isinstance(value, tuple)
                 else float(value) if isinstance(value, float) else value)
-    nested["trajectory"] = _trajectory_parameters(setup.trajectory_spec)
+    nested["trajectory"] = spec_parameters(setup.trajectory_spec)
     return nested
 
 

@@ -25,11 +25,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from mrr_ftc_nodes.core import schema
-from mrr_ftc_nodes.core.schema import ConfigError, ParamSpec, range_text, setting
-
-__all__ = ["GROUPS", "ConfigError", "ControllerConfig", "DetectorConfig", "HealthConfig",
-           "InputConfig", "ModuleConfig", "NominalModel", "ObserverConfig", "build_module_config",
-           "flatten", "json_schema", "parameter_specs", "range_text", "unflatten"]
+from mrr_ftc_nodes.core.schema import ConfigError, ParamSpec, setting
 
 
 @dataclass(frozen=True)

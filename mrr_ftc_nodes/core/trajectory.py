@@ -5,7 +5,10 @@
 * ``paper_sec6``: q_d = A (sin(8t/2pi) - 0.5 sin(16t/2pi)) (Section VI, A = 0.2 rad).
 
 All are plain functions of time so that a module node restarted mid-run rejoins the same
-reference.
+reference. A scenario writes a trajectory as a spec ``{type: ..., terms: ...}``
+(:func:`from_spec`); a module node takes it as flat parameters ``trajectory.*``, the settings
+of :class:`TrajectoryConfig`; :func:`spec_parameters` and :meth:`TrajectoryConfig.spec`
+convert between the two.
 """
 from __future__ import annotations
 
@@ -14,7 +17,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from mrr_ftc_nodes.core.params import ConfigError
+from mrr_ftc_nodes.core.schema import ConfigError, setting
 
 TRAJECTORY_TYPES = ("sines", "paper_sec5", "paper_sec6")
 
@@ -91,3 +94,53 @@ def from_spec(spec: Mapping[str, Any] | None, path: str = "trajectory") -> SineT
         raise ConfigError(f"{path}.terms: required for type sines")
     return SineTrajectory(_terms(f"{path}.terms", spec["terms"]),
                           _finite(f"{path}.offset", spec.get("offset", 0.0)))
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig:
+    """The trajectory as a module node's parameters ``trajectory.<setting>``."""
+
+    type: str = setting("paper_sec5", "desired trajectory: " + ", ".join(TRAJECTORY_TYPES),
+                        choices=TRAJECTORY_TYPES)
+    amplitudes: tuple = setting((1.0, -0.5), "sines: amplitudes a_k [rad]")
+    omegas: tuple = setting((1.0, 2.0), "sines: angular frequencies omega_k [rad/s]", ge=0.0)
+    phases: tuple = setting((), "sines: phases phi_k [rad], empty = all zero")
+    offset: float = setting(0.0, "sines: constant offset [rad]")
+    amplitude: float = setting(0.2, "paper_sec6: amplitude A [rad]")
+
+    def cross_check(self, path: str) -> None:
+        if self.type == "sines":
+            amps, omegas = self.amplitudes, self.omegas
+            phases = self.phases or (0.0,) * len(amps)
+            if not len(amps) == len(omegas) == len(phases):
+                raise ConfigError(f"{path}.amplitudes, {path}.omegas, {path}.phases: need "
+                                  f"equal lengths, got {len(amps)}, {len(omegas)}, "
+                                  f"{len(phases)}")
+
+    def spec(self) -> dict[str, Any]:
+        """The scenario form of this trajectory (input of :func:`from_spec`)."""
+        if self.type == "paper_sec6":
+            return {"type": self.type, "amplitude": self.amplitude}
+        if self.type == "sines":
+            phases = self.phases or (0.0,) * len(self.amplitudes)
+            return {"type": self.type, "offset": self.offset,
+                    "terms": [list(t) for t in zip(self.amplitudes, self.omegas, phases,
+                                                   strict=True)]}
+        return {"type": self.type}
+
+    def build(self, path: str = "trajectory") -> SineTrajectory:
+        return from_spec(self.spec(), path)
+
+
+def spec_parameters(spec: Mapping[str, Any]) -> dict[str, Any]:
+    """A scenario trajectory spec -> the ``trajectory.*`` parameters of a module node that
+    give it (the inverse of :meth:`TrajectoryConfig.spec`)."""
+    kind = spec.get("type", "paper_sec5")
+    if kind == "paper_sec6":
+        return {"type": kind, "amplitude": float(spec.get("amplitude", 0.2))}
+    if kind == "sines":
+        terms = [list(t) + [0.0] * (3 - len(t)) for t in spec["terms"]]
+        return {"type": kind, "amplitudes": [float(t[0]) for t in terms],
+                "omegas": [float(t[1]) for t in terms], "phases": [float(t[2]) for t in terms],
+                "offset": float(spec.get("offset", 0.0))}
+    return {"type": kind}

@@ -40,3 +40,16 @@ def test_paper_forms():
 def test_bad_specs_name_the_field(spec, message):
     with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):
         trajectory.from_spec(spec)
+
+
+@pytest.mark.parametrize("spec", [
+    {"type": "paper_sec5"}, {"type": "paper_sec6", "amplitude": 0.3},
+    {"type": "sines", "terms": [[0.3, 2.0, 0.5], [0.1, 1.0]], "offset": 0.2},
+], ids=lambda s: s["type"])
+def test_node_parameters_give_the_scenarios_trajectory(spec):
+    """A scenario's trajectory spec -> the node's trajectory.* parameters -> the same q_d."""
+    config = trajectory.TrajectoryConfig(**{
+        k: tuple(v) if isinstance(v, list) else v
+        for k, v in trajectory.spec_parameters(spec).items()})
+    for t in (0.0, 0.7, 3.1):
+        assert config.build()(t) == trajectory.from_spec(spec)(t)
