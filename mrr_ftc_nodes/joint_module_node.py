@@ -11,10 +11,11 @@ It subscribes only to its own ``encoder`` and ``torque`` (and ``/clock``), and p
 heartbeat), ``residual`` and ``/diagnostics``. Every controller, observer, detector, health and
 trajectory setting is a ROS parameter declared (:mod:`mrr_ftc_nodes.ros_params`) from the
 single schema of :mod:`mrr_ftc_nodes.core.params` and :mod:`mrr_ftc_nodes.core.node_config`,
-with its description and range; a value the schema or one of its rules refuses stops the
-node at start-up with the parameter's name and the rule, and is refused when set at run
-time. Parameters set at run time rebuild the core's configuration (estimates and detector
-state start afresh; the counters of the report go on).
+with its description and range; a value the schema or one of its rules (e.g. the stability
+limit of lambda dt) refuses stops the node at start-up with the parameter's name and the
+rule, and is refused when set at run time. A marginal configuration is logged and reported
+WARN on ``/diagnostics``. Parameters set at run time rebuild the core's configuration
+(estimates and detector state start afresh; the counters of the report go on).
 
 The node holds no control or health logic: the core steps, rejects, goes stale and reports
 its status; the node moves messages and publishes.
@@ -66,6 +67,8 @@ class JointModuleNode(Node):
                            defaults={"module": module})
         self.setup = build_node_setup(ros_params.declare(self, SPECS))
         self.core = self._core_of(self.setup)
+        self._config_warned = False
+        self._log_warnings()
         ros_params.add_on_set_check(self, SPECS, self._check_change)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
@@ -131,7 +134,13 @@ class JointModuleNode(Node):
         self.core.continue_status(previous)
         self.get_logger().info("parameters changed (" + ", ".join(p.name for p in changed)
                                + "): core rebuilt")
+        self._log_warnings()
         self._publish_fault(force=True)
+
+    def _log_warnings(self) -> None:
+        for warning in self.setup.warnings:
+            self.get_logger().warn(f"configuration: {warning}")
+        self._config_warned = self._config_warned or bool(self.setup.warnings)
 
     # --- data path --------------------------------------------------------------------
     def _on_encoder(self, msg: JointState) -> None:
@@ -252,8 +261,15 @@ class JointModuleNode(Node):
         self._publish_diagnostics()
 
     def statuses(self) -> list[st.Status]:
-        """What the node reports on /diagnostics: the core's status."""
-        return [self.core.status().named(f"mrr/{self.module}", self.module)]
+        """What the node reports on /diagnostics: the core's status and, once a configuration
+        was marginal, the configuration's (WARN while it is, OK after), listed first."""
+        out = [self.core.status().named(f"mrr/{self.module}", self.module)]
+        warnings = self.setup.warnings
+        if self._config_warned:
+            message = "; ".join(warnings) if warnings else "within the known limits"
+            out.insert(0, st.Status(st.WARN if warnings else st.OK, message).named(
+                f"mrr/{self.module}/configuration", self.module))
+        return out
 
     def _publish_diagnostics(self) -> None:
         self._diag_pub.publish(diagnostic_array(self.statuses(),

@@ -21,7 +21,7 @@ Parameters: declared from :mod:`~mrr_sim_bridge.bridge_params` (the schema) thro
 :mod:`mrr_ftc_nodes.ros_params`. Run-time changes: ``fault.<module>`` (K_tau, 0..1) and
 ``payload_mass`` (kg), e.g. through the SetParameters service of ``/mrr/sim_bridge``; applied
 at the next step. Health: one status on ``/diagnostics`` (through
-:mod:`mrr_ftc_nodes.diagnostics`).
+:mod:`mrr_ftc_nodes.diagnostics`), and one WARN status for a marginal scenario.
 
     python -m mrr_sim_bridge.bridge_node --ros-args -p scenario:=config/scenarios/paper_sec5.yaml
 """
@@ -142,6 +142,8 @@ class BridgeNode(Node):
             f"{self.scenario.physics_rate:g} Hz physics, {self.core.n_steps} steps, mode "
             f"{self.core.mode}, detach_policy {self.core.policy}; waiting for "
             f"{', '.join(self.wait_for)}")
+        for warning in self.scenario.warnings:
+            self.get_logger().warn(f"scenario: {warning}")
 
     def destroy_node(self) -> None:
         core = getattr(self, "core", None)
@@ -408,7 +410,7 @@ class BridgeNode(Node):
                                                 self.get_clock().now().to_msg()))
 
     def statuses(self, foreign: list[str]) -> list[st.Status]:
-        """The bridge's status for /diagnostics."""
+        """The bridge's status (and its scenario's warnings, if any) for /diagnostics."""
         core = self.core
         missing = [m for m in core.plant_names if m not in core.live]
         counters = {m: c.as_dict() for m, c in core.counters.items()}
@@ -433,7 +435,11 @@ class BridgeNode(Node):
         values |= {f"{m}.k_tau": core.k_true[m] for m in core.names}
         values |= {f"{m}.{k}": v for m, c in counters.items() for k, v in c.items()}
         hardware_id = f"sim:{self.scenario.name}"
-        return [st.Status(level, message, values).named(NODE_NAME, hardware_id)]
+        out = [st.Status(level, message, values).named(NODE_NAME, hardware_id)]
+        if self.scenario.warnings:
+            out.insert(0, st.Status(st.WARN, "; ".join(self.scenario.warnings)).named(
+                f"{NODE_NAME}/scenario", hardware_id))
+        return out
 
 
 def main(args=None) -> int:

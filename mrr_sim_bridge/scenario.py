@@ -5,12 +5,15 @@ error) and turned into plain objects: the hardware list for the physics, one
 :class:`~mrr_ftc_nodes.core.params.ModuleConfig` and trajectory per module, and the events.
 The per-module blocks (``nominal``, ``controller``, ``observer``, ``detector``, ``health``,
 ``input``) are validated by the schema generated from :mod:`mrr_ftc_nodes.core.params`, the
-same one the module node declares its ROS parameters from; the hardware by the schema of
+same one the module node declares its ROS parameters from, with the rules over the control
+rate (:func:`~mrr_ftc_nodes.core.params.check_rates`: refused, or kept as
+``Scenario.warnings`` and logged); the hardware by the schema of
 :mod:`mrr_sim_bridge.physics.hardware`, the same one the physics checks.
 """
 from __future__ import annotations
 
 import copy
+import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -29,6 +32,7 @@ from mrr_sim_bridge.loss import MessageLoss
 from mrr_sim_bridge.physics.hardware import ModuleHardware
 from mrr_sim_bridge.report import RESERVED_KEYS
 
+_log = logging.getLogger(__name__)
 # Offline evaluation only (mrr_sim_bridge/baselines.py); the ROS nodes ignore the block.
 EVALUATION_CONTROLLERS = ("ours", "pd", "pid", "computed_torque")
 EVALUATION_DETECTORS = ("ours", "paper_observer", "tracking_error", "gmo")
@@ -173,6 +177,7 @@ class Scenario:
     raw: dict = field(compare=False, repr=False)
     evaluation: dict | None = field(default=None, compare=False)
     message_loss: MessageLoss = MessageLoss()
+    warnings: tuple[str, ...] = field(default=(), compare=False)   # marginal settings
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -259,6 +264,7 @@ def from_dict(raw: Mapping[str, Any]) -> Scenario:
         raise ConfigError(f"physics_rate: must be an integer multiple of control_rate "
                           f"({control_rate:g} Hz), got {physics_rate:g}")
     modules = []
+    warnings: tuple[str, ...] = ()
     names: set[str] = set()
     for i, m in enumerate(raw["modules"]):
         path = f"modules[{i}]"
@@ -272,6 +278,7 @@ def from_dict(raw: Mapping[str, Any]) -> Scenario:
         traj_spec = dict(m.get("trajectory", {"type": "paper_sec5"}))
         hardware = _hardware(m, path)
         config = params.build_module_config(blocks, path)
+        warnings += params.check_rates(config, control_rate, path)
         modules.append(ModuleSetup(
             hardware=hardware,
             config=config,
@@ -288,6 +295,8 @@ def from_dict(raw: Mapping[str, Any]) -> Scenario:
     duration = float(raw["duration"])
     if not math.isfinite(duration):
         raise ConfigError(f"duration: must be finite, got {duration!r}")
+    for warning in warnings:
+        _log.warning("scenario %s: %s", raw["name"], warning)
     loss = MessageLoss(**raw.get("message_loss", {}))
     if loss.active and "evaluation" in raw:
         raise ConfigError("message_loss: not supported with an evaluation block (the "
@@ -298,7 +307,7 @@ def from_dict(raw: Mapping[str, Any]) -> Scenario:
         seed=int(raw.get("seed", 0)), payload_mass=float(raw.get("payload_mass", 0.0)),
         modules=tuple(modules), events=tuple(events), raw=raw,
         evaluation=copy.deepcopy(raw["evaluation"]) if "evaluation" in raw else None,
-        message_loss=loss,
+        message_loss=loss, warnings=warnings,
     )
 
 

@@ -3,8 +3,9 @@
 :class:`NodeConfig` is a schema group like those of :mod:`mrr_ftc_nodes.core.params`; a node
 is configured by both, flattened to ROS parameters (``control_rate``, ``trajectory.type``,
 ``controller.k_d``, ...). :func:`build_node_setup` validates a complete set of values -- each
-setting and each group's own rules -- and returns what the node runs with. ROS-free, so the
-rules are the same for a params file and ``ros2 param set``.
+setting, each group's own rules and the rules over the control rate
+(:func:`~mrr_ftc_nodes.core.params.check_rates`) -- and returns what the node runs with.
+ROS-free, so the rules are the same for a params file, ``ros2 param set`` and a scenario.
 """
 from __future__ import annotations
 
@@ -38,12 +39,13 @@ NODE_PARAMS = {s.name: s for s in NODE_SPECS}     # name -> spec, in declaration
 
 @dataclass(frozen=True)
 class NodeSetup:
-    """A validated configuration of a module node: its core's and its own settings and the
-    trajectory they give."""
+    """A validated configuration of a module node: its core's and its own settings, the
+    trajectory they give, and the warnings of the marginal (not refused) rules."""
 
     module: ModuleConfig
     node: NodeConfig
     trajectory: SineTrajectory
+    warnings: tuple[str, ...] = ()
 
     @property
     def control_period(self) -> float:
@@ -58,5 +60,6 @@ def build_node_setup(values: Mapping[str, Any], path: str = "") -> NodeSetup:
         {g: nested[g] for g in params.GROUPS if g in nested}, path)
     node = schema.build_group(NodeConfig, {k: v for k, v in nested.items()
                                            if k not in params.GROUPS}, path)
+    warnings = params.check_rates(module, node.control_rate, path)
     trajectory = node.trajectory.build(schema.sub_path(path, "trajectory"))
-    return NodeSetup(module, node, trajectory)
+    return NodeSetup(module, node, trajectory, warnings)

@@ -12,7 +12,8 @@ definition
 * :func:`build_module_config` turns a nested mapping (scenario block, or parameters) into a
   validated :class:`ModuleConfig`, raising :class:`ConfigError` naming the field and range.
 
-Rules over several settings: ``theta_min <= theta_max`` (:meth:`ControllerConfig.cross_check`).
+Rules over several settings: ``theta_min <= theta_max`` (:meth:`ControllerConfig.cross_check`)
+and, with the control rate, :func:`check_rates` (the discrete loops' stability limits).
 
 Defaults are the paper's Section V values (eq. 44 and the text after Table I) where the paper
 gives one; the numerical choices that the paper leaves open (adaptation rates, projection
@@ -20,12 +21,13 @@ bounds, boundary layers, sub-steps) are explained in each description and in the
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from mrr_ftc_nodes.core import schema
-from mrr_ftc_nodes.core.schema import ConfigError, ParamSpec, setting
+from mrr_ftc_nodes.core.schema import ConfigError, ParamSpec, setting, sub_path
 
 
 @dataclass(frozen=True)
@@ -222,3 +224,56 @@ unflatten = schema.unflatten
 def json_schema() -> dict[str, Any]:
     """JSON Schema of the per-module blocks, generated from the dataclass fields."""
     return schema.json_schema_of(ModuleConfig)["properties"]
+
+
+# --- rules over the control rate and several settings ------------------------------------
+LAM_DT_LIMIT = 1.0        # refused at or above: the sliding-variable update is unstable
+LAM_DT_MARGINAL = 0.5     # warned above: the soak's loop broke at 1.0 only after 8 minutes
+OBSERVER_STEP_LIMIT = 2.0     # refused at or above: explicit Euler of the error diverges
+OBSERVER_STEP_MARGINAL = 1.0  # warned above: the error changes sign at every sub-step
+
+
+def observer_rate(config: ModuleConfig) -> float:
+    """Decay rate of the observer error inside both boundary layers, eq. (40) [1/s]:
+    K_1 + K_2/sign_width + rho_F/(epsilon_0 I_m gamma) (K_2 is a sign for sign_width 0)."""
+    obs, nominal = config.observer, config.nominal
+    rate = obs.k1 + obs.rho_f / (obs.epsilon0 * nominal.rotor_inertia * nominal.gear_ratio)
+    return rate + (obs.k2 / obs.sign_width if obs.sign_width > 0.0 else 0.0)
+
+
+def check_rates(config: ModuleConfig, control_rate: float, path: str = "") -> tuple[str, ...]:
+    """Refuse (ConfigError) what is known to break at this control rate [Hz]; return the
+    warnings for what is only marginal. ``path``: prefix of the module's settings."""
+    where = (lambda name: sub_path(path, name))
+    dt = 1.0 / control_rate
+    lam = config.controller.lam
+    lam_dt = lam * dt
+    if lam_dt >= LAM_DT_LIMIT:
+        raise ConfigError(
+            f"{where('controller.lam')} * (1/control_rate) = {lam_dt:.4} must be < 1 (the "
+            f"sliding-variable update is unstable at or above 1): raise control_rate above "
+            f"{lam:g} Hz or lower lam below {control_rate:g} 1/s")
+    warnings = []
+    if lam_dt > LAM_DT_MARGINAL:
+        warnings.append(
+            f"{where('controller.lam')} * (1/control_rate) = {lam_dt:.4} is above "
+            f"{LAM_DT_MARGINAL:g}, marginal: at 1 the loop held for 8 minutes, then broke into "
+            f"a saturated oscillation; lam <= {LAM_DT_MARGINAL * control_rate:g} 1/s keeps it "
+            f"<= {LAM_DT_MARGINAL:g} at {control_rate:g} Hz")
+    substeps = config.observer.substeps
+    step = observer_rate(config) * dt / substeps
+    needed = math.floor(observer_rate(config) * dt / OBSERVER_STEP_LIMIT) + 1
+    formula = ("(k1 + k2/sign_width + rho_f/(epsilon0 I_m gamma)) * (1/control_rate) / "
+               "substeps")
+    if step >= OBSERVER_STEP_LIMIT:
+        raise ConfigError(
+            f"{where('observer')}: {formula} = {step:.4} must be < 2 (the observer's Euler "
+            f"sub-steps diverge, or lock into an oscillation as wide as the boundary layer, "
+            f"a false fault): raise {where('observer.substeps')} to {needed} or more, or "
+            f"lower the gains")
+    if step > OBSERVER_STEP_MARGINAL:
+        warnings.append(
+            f"{where('observer')}: {formula} = {step:.4} is above "
+            f"{OBSERVER_STEP_MARGINAL:g}: the observer error changes sign at every sub-step "
+            f"(it converges, but rings); more {where('observer.substeps')} avoid it")
+    return tuple(warnings)

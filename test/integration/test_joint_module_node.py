@@ -2,6 +2,7 @@
 from pathlib import Path
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
@@ -121,6 +122,36 @@ def test_rejects_parameter_change_out_of_range_at_run_time():
                 Parameter("detector.threshold", value=0.5).to_parameter_msg()]))
             assert spin_until(ex, future.done) and future.result().results[0].successful
             assert node.core.detector.threshold == 0.5
+        finally:
+            probe.destroy_node()
+            node.destroy_node()
+
+
+def test_an_unstable_rate_is_refused_and_a_marginal_one_reported_warn():
+    with ros_context() as (ctx, ex):
+        with pytest.raises(ConfigError, match=r"controller\.lam \* \(1/control_rate\) = 1\.0 "
+                                              r"must be < 1"):
+            JointModuleNode("m1", context=ctx, parameter_overrides=[
+                Parameter("control_rate", value=100.0)])
+        node = JointModuleNode("m1", context=ctx)
+        probe = rclpy_node(ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        statuses = []
+        probe.create_subscription(DiagnosticArray, "/diagnostics",
+                                  lambda m: statuses.extend(m.status), 10)
+        try:
+            result = node.set_parameters([Parameter("control_rate", value=100.0)])[0]
+            assert not result.successful and "must be < 1" in result.reason
+            assert node.core.control_period == 0.001
+            assert node.set_parameters([Parameter("controller.lam", value=70.0)])[0].successful
+            assert node.set_parameters([Parameter("control_rate", value=100.0)])[0].successful
+            assert node.core.control_period == 0.01
+            assert spin_until(ex, lambda: any(s.name == "mrr/m1/configuration"
+                                              for s in statuses), timeout=5.0)
+            config = next(s for s in statuses if s.name == "mrr/m1/configuration")
+            assert config.level == DiagnosticStatus.WARN and "marginal" in config.message
+            assert config.hardware_id == "m1"
         finally:
             probe.destroy_node()
             node.destroy_node()
