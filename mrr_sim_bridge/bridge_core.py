@@ -42,8 +42,9 @@ import math
 import time
 from collections.abc import Callable, Sequence
 
+from mrr_ftc_nodes.core.names import MODES, POLICIES
 from mrr_sim_bridge import bridge_summary
-from mrr_sim_bridge.bridge_params import FAULT_PREFIX, MODES, PAYLOAD_RANGE, POLICIES
+from mrr_sim_bridge.bridge_params import FAULT_PREFIX, PAYLOAD_RANGE
 from mrr_sim_bridge.bridge_records import (
     ModuleCounters,
     Phase,

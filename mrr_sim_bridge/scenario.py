@@ -3,13 +3,17 @@
 A scenario is YAML, validated against a JSON Schema (field path and allowed range in every
 error) and turned into plain objects: the hardware list for the physics, one
 :class:`~mrr_ftc_nodes.core.params.ModuleConfig` and trajectory per module, and the events.
-The per-module blocks (``nominal``, ``controller``, ``observer``, ``detector``, ``health``)
-are validated by the schema generated from :mod:`mrr_ftc_nodes.core.params`, the same one
-the module node declares its ROS parameters from.
+The per-module blocks (``nominal``, ``controller``, ``observer``, ``detector``, ``health``,
+``input``) are validated by the schema generated from :mod:`mrr_ftc_nodes.core.params`, the
+same one the module node declares its ROS parameters from, with the rules over the control
+rate (:func:`~mrr_ftc_nodes.core.params.check_rates`: refused, or kept as
+``Scenario.warnings`` and logged); the hardware by the schema of
+:mod:`mrr_sim_bridge.physics.hardware`, the same one the physics checks.
 """
 from __future__ import annotations
 
 import copy
+import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -19,23 +23,16 @@ from typing import Any
 import jsonschema
 import yaml
 
-from mrr_ftc_nodes.core import params
+from mrr_ftc_nodes.core import params, schema
 from mrr_ftc_nodes.core.params import ConfigError, ModuleConfig
-from mrr_ftc_nodes.core.trajectory import SineTrajectory
+from mrr_ftc_nodes.core.trajectory import SineTrajectory, spec_parameters
 from mrr_ftc_nodes.core.trajectory import from_spec as trajectory_from_spec
 from mrr_sim_bridge.loss import KINDS as LOSS_KINDS
 from mrr_sim_bridge.loss import MessageLoss
-from mrr_sim_bridge.physics.hardware import (
-    ActuatorSpec,
-    EncoderSpec,
-    FrictionSpec,
-    LinkSpec,
-    ModuleHardware,
-    TorqueSensorSpec,
-)
+from mrr_sim_bridge.physics.hardware import ModuleHardware
 from mrr_sim_bridge.report import RESERVED_KEYS
 
-MODULE_NAME_PATTERN = "^[a-z][a-z0-9_]{0,31}$"
+_log = logging.getLogger(__name__)
 # Offline evaluation only (mrr_sim_bridge/baselines.py); the ROS nodes ignore the block.
 EVALUATION_CONTROLLERS = ("ours", "pd", "pid", "computed_torque")
 EVALUATION_DETECTORS = ("ours", "paper_observer", "tracking_error", "gmo")
@@ -45,61 +42,11 @@ def _num(description, **bounds):
     return {"type": "number", "description": description, **bounds}
 
 
-_FRICTION = {
-    "type": "object", "additionalProperties": False,
-    "required": ["viscous", "coulomb", "static", "stribeck"],
-    "properties": {
-        "viscous": _num("B, rotor side [N m s/rad]", minimum=0),
-        "coulomb": _num("F_c [N m]", minimum=0),
-        "static": _num("F_s [N m]", minimum=0),
-        "stribeck": _num("F_tau [s^2/rad^2]", minimum=0),
-    },
-}
-
+_HARDWARE = schema.json_schema_of(ModuleHardware)      # name, link, actuator, sensor, encoder
 _MODULE = {
-    "type": "object", "additionalProperties": False,
-    "required": ["name", "link", "actuator"],
+    **_HARDWARE,
     "properties": {
-        "name": {"type": "string", "pattern": MODULE_NAME_PATTERN,
-                 "description": "module name, also its ROS namespace /mrr/<name>"},
-        "link": {
-            "type": "object", "additionalProperties": False,
-            "required": ["mass", "length", "com", "inertia"],
-            "properties": {
-                "mass": _num("link mass [kg]", exclusiveMinimum=0),
-                "length": _num("joint-to-joint length [m]", exclusiveMinimum=0, maximum=10),
-                "com": _num("joint axis to centre of mass [m]", minimum=0),
-                "inertia": _num("inertia about the COM, joint axis [kg m^2]",
-                                exclusiveMinimum=0),
-            },
-        },
-        "actuator": {
-            "type": "object", "additionalProperties": False,
-            "required": ["rotor_inertia", "gear_ratio", "friction"],
-            "properties": {
-                "rotor_inertia": _num("I_m [kg m^2]", exclusiveMinimum=0),
-                "gear_ratio": _num("gamma [-]", minimum=1),
-                "friction": _FRICTION,
-            },
-        },
-        "torque_sensor": {
-            "type": "object", "additionalProperties": False,
-            "properties": {
-                "gain": _num("eta of eq. (8): tau_J = gain tau_s + offset [-]",
-                             exclusiveMinimum=0),
-                "offset": _num("mu of eq. (8) [N m]", minimum=-1e4, maximum=1e4),
-                "noise_std": _num("white noise on the sensor output [N m]", minimum=0),
-            },
-        },
-        "encoder": {
-            "type": "object", "additionalProperties": False,
-            "properties": {
-                "counts_per_rev": {"type": "integer", "minimum": 0,
-                                   "description": "motor-side counts per turn, 0 = ideal"},
-                "velocity_filter_hz": _num("drive's velocity low-pass, 0 = none [Hz]",
-                                           minimum=0),
-            },
-        },
+        **_HARDWARE["properties"],
         "trajectory": {"type": "object", "required": ["type"],
                        "description": "desired q_d(t): sines, paper_sec5 or paper_sec6"},
         **params.json_schema(),
@@ -230,6 +177,7 @@ class Scenario:
     raw: dict = field(compare=False, repr=False)
     evaluation: dict | None = field(default=None, compare=False)
     message_loss: MessageLoss = MessageLoss()
+    warnings: tuple[str, ...] = field(default=(), compare=False)   # marginal settings
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -281,21 +229,8 @@ def validate(raw: Any) -> None:
 
 
 def _hardware(m: Mapping[str, Any], path: str) -> ModuleHardware:
-    link, act = m["link"], m["actuator"]
-    if link["com"] > link["length"]:
-        raise ConfigError(f"{path}.link.com: must be <= link.length ({link['length']}), "
-                          f"got {link['com']}")
-    return ModuleHardware(
-        name=m["name"],
-        link=LinkSpec(**{k: float(v) for k, v in link.items()}),
-        actuator=ActuatorSpec(rotor_inertia=float(act["rotor_inertia"]),
-                              gear_ratio=float(act["gear_ratio"]),
-                              friction=FrictionSpec(**{k: float(v)
-                                                       for k, v in act["friction"].items()})),
-        torque_sensor=TorqueSensorSpec(**{k: float(v)
-                                          for k, v in m.get("torque_sensor", {}).items()}),
-        encoder=EncoderSpec(**m.get("encoder", {})),
-    )
+    fields = _HARDWARE["properties"]
+    return schema.build_group(ModuleHardware, {k: v for k, v in m.items() if k in fields}, path)
 
 
 def _apply_thresholds(raw: dict) -> None:
@@ -329,6 +264,7 @@ def from_dict(raw: Mapping[str, Any]) -> Scenario:
         raise ConfigError(f"physics_rate: must be an integer multiple of control_rate "
                           f"({control_rate:g} Hz), got {physics_rate:g}")
     modules = []
+    warnings: tuple[str, ...] = ()
     names: set[str] = set()
     for i, m in enumerate(raw["modules"]):
         path = f"modules[{i}]"
@@ -340,9 +276,12 @@ def from_dict(raw: Mapping[str, Any]) -> Scenario:
         names.add(m["name"])
         blocks = {g: m[g] for g in params.GROUPS if g in m}
         traj_spec = dict(m.get("trajectory", {"type": "paper_sec5"}))
+        hardware = _hardware(m, path)
+        config = params.build_module_config(blocks, path)
+        warnings += params.check_rates(config, control_rate, path)
         modules.append(ModuleSetup(
-            hardware=_hardware(m, path),
-            config=params.build_module_config(blocks, path),
+            hardware=hardware,
+            config=config,
             trajectory=trajectory_from_spec(traj_spec, f"{path}.trajectory"),
             trajectory_spec=traj_spec,
         ))
@@ -356,6 +295,8 @@ def from_dict(raw: Mapping[str, Any]) -> Scenario:
     duration = float(raw["duration"])
     if not math.isfinite(duration):
         raise ConfigError(f"duration: must be finite, got {duration!r}")
+    for warning in warnings:
+        _log.warning("scenario %s: %s", raw["name"], warning)
     loss = MessageLoss(**raw.get("message_loss", {}))
     if loss.active and "evaluation" in raw:
         raise ConfigError("message_loss: not supported with an evaluation block (the "
@@ -366,7 +307,7 @@ def from_dict(raw: Mapping[str, Any]) -> Scenario:
         seed=int(raw.get("seed", 0)), payload_mass=float(raw.get("payload_mass", 0.0)),
         modules=tuple(modules), events=tuple(events), raw=raw,
         evaluation=copy.deepcopy(raw["evaluation"]) if "evaluation" in raw else None,
-        message_loss=loss,
+        message_loss=loss, warnings=warnings,
     )
 
 
@@ -393,18 +334,6 @@ def load(path: str | Path) -> Scenario:
     return from_dict(load_raw(path))
 
 
-def _trajectory_parameters(spec: Mapping[str, Any]) -> dict:
-    kind = spec.get("type", "paper_sec5")
-    if kind == "paper_sec6":
-        return {"type": kind, "amplitude": float(spec.get("amplitude", 0.2))}
-    if kind == "sines":
-        terms = [list(t) + [0.0] * (3 - len(t)) for t in spec["terms"]]
-        return {"type": kind, "amplitudes": [float(t[0]) for t in terms],
-                "omegas": [float(t[1]) for t in terms], "phases": [float(t[2]) for t in terms],
-                "offset": float(spec.get("offset", 0.0))}
-    return {"type": kind}
-
-
 def module_parameters(scen: Scenario, name: str) -> dict:
     """The ROS parameters of module ``name``'s node for this scenario (nested mapping).
 
@@ -419,7 +348,7 @@ def module_parameters(scen: Scenario, name: str) -> dict:
             nested.setdefault(group, {})[key] = (
                 [float(v) for v in value] if isinstance(value, tuple)
                 else float(value) if isinstance(value, float) else value)
-    nested["trajectory"] = _trajectory_parameters(setup.trajectory_spec)
+    nested["trajectory"] = spec_parameters(setup.trajectory_spec)
     return nested
 
 

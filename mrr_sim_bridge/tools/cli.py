@@ -28,6 +28,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from mrr_ftc_nodes import joint_module_node
+from mrr_ftc_nodes.core.names import MODES, POLICIES
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import baselines, bridge_node, calibration, campaign, runner, scenario
@@ -242,8 +243,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bridge", help="run the sim_bridge node")
     p.add_argument("--scenario", default="paper_sec5", help="scenario (default paper_sec5)")
-    p.add_argument("--mode", choices=("lockstep", "realtime"))
-    p.add_argument("--policy", choices=("brake", "limp", "detach"),
+    p.add_argument("--mode", choices=MODES)
+    p.add_argument("--policy", choices=POLICIES,
                    help="what a module whose node dies becomes")
     p.set_defaults(func=cmd_bridge, ros=True)
 
@@ -279,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results/demo", help="output folder")
     p.add_argument("--kill-at", type=float, default=25.0, help="SIGKILL m3 at (sim s)")
     p.add_argument("--restart-at", type=float, default=30.0, help="restart m3 at (sim s)")
-    p.add_argument("--policy", choices=("brake", "limp", "detach"), default="brake")
+    p.add_argument("--policy", choices=POLICIES, default="brake")
     p.add_argument("--rate", type=float, choices=(500.0, 1000.0), default=500.0,
                    help="control rate in Hz (default 500; 1000 takes 3-4.5 min here)")
     p.add_argument("--offline", action="store_true", help="the same scenario without ROS")
