@@ -244,6 +244,13 @@ def encode_wrench_stamped(sec: int, nanosec: int, frame_id: str = "",
     return bytes(out)
 
 
+def encode_clock(sec: int, nanosec: int) -> bytes:
+    """``rosgraph_msgs/Clock`` (one ``builtin_interfaces/Time``) -> CDR_LE bytes."""
+    out = bytearray(ENCAPSULATION)
+    _put_stamp(out, sec, nanosec)
+    return bytes(out)
+
+
 # ------------------------------------------------------------------------------- templates
 
 def _check_length(value: int, what: str) -> int:

@@ -8,7 +8,14 @@ Started once per module, in the namespace ``/mrr/<module>``::
 
 It subscribes only to its own ``encoder`` and ``torque`` (and ``/clock``), and publishes
 ``command`` (stamped with the measurement it answers), ``fault`` (latched, on change and as a
-heartbeat), ``residual`` and ``/diagnostics``. Every controller, observer, detector, health and
+heartbeat), ``residual`` (every ``record_period``) and ``/diagnostics``.
+
+The per-step path takes and publishes CDR bytes (:mod:`mrr_ftc_nodes.cdr`; on the wire they
+are ordinary ``sensor_msgs/JointState`` and ``geometry_msgs/WrenchStamped``) in a
+:class:`~mrr_ftc_nodes.lean_loop.LeanGroup`: ``main()`` serves it from a
+:class:`~mrr_ftc_nodes.lean_loop.LeanLoop`, any executor serves it otherwise (in-process
+use). A buffer that does not decode is refused like any invalid sample (counted, ERROR on
+``/diagnostics``) and not answered. Every controller, observer, detector, health and
 trajectory setting is a ROS parameter declared (:mod:`mrr_ftc_nodes.ros_params`) from the
 single schema of :mod:`mrr_ftc_nodes.core.params` and :mod:`mrr_ftc_nodes.core.node_config`,
 with its description and range; a value the schema or one of its rules (e.g. the stability
@@ -34,7 +41,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
-from mrr_ftc_nodes import node_main, protocol, ros_params
+from mrr_ftc_nodes import cdr, node_main, protocol, ros_params
 from mrr_ftc_nodes.core import params
 from mrr_ftc_nodes.core import status as st
 from mrr_ftc_nodes.core.module import OK, JointModuleCore
@@ -42,10 +49,13 @@ from mrr_ftc_nodes.core.names import MODULE_NAME, MODULE_NAME_PATTERN
 from mrr_ftc_nodes.core.node_config import NODE_PARAMS, NODE_SPECS, NodeSetup, build_node_setup
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.core.schema import spec
+from mrr_ftc_nodes.core.timebase import NS_PER_S, ns_to_time
 from mrr_ftc_nodes.diagnostics import diagnostic_array
+from mrr_ftc_nodes.lean_loop import LeanGroup
 from mrr_ftc_nodes.state_store import EventLog, read_state, write_state
 
 HEARTBEAT_PERIOD_S = 1.0
+RECORD_TOL_S = 1e-9      # a record due at t is published at the first step t_k >= t - this
 MODULE_SPEC = spec("module", "", "module name; the node runs in /mrr/<module>", read_only=True,
                    pattern=MODULE_NAME_PATTERN)
 SPECS = (*params.parameter_specs(), *NODE_SPECS)     # every setting but the module name
@@ -76,26 +86,35 @@ class JointModuleNode(Node):
         self._state_file = node.state_file
         self._event_log = EventLog(node.event_log) if node.event_log else None
         self._resume()
-        self._pending: dict[int, list] = {}     # stamp key -> [encoder msg, torque msg]
+        self._pending: dict[int, list] = {}     # stamp key -> [encoder, torque] (decoded)
         self._last_sample_wall = None
         self._accepting = True            # the last sample was accepted (or none came yet)
         self._fault_published: bool | None = None
+        self._record_t: float | None = None      # sim time of the last residual record
+        self._encoder_layout = cdr.JointStateDecoder(module, [module], 1, 1)
+        self._torque_layout = cdr.WrenchStampedDecoder(module)
+        self._command_bytes = cdr.JointStateTemplate(module, [module], n_effort=1)
+        self._record_bytes = cdr.JointStateTemplate(module, protocol.RESIDUAL_FIELDS,
+                                                    len(protocol.RESIDUAL_FIELDS))
         self._cmd_pub = self.create_publisher(JointState, protocol.COMMAND,
                                               protocol.COMMAND_QOS)
         self._fault_pub = self.create_publisher(Bool, protocol.FAULT, protocol.LATCHED_QOS)
         self._residual_pub = self.create_publisher(JointState, protocol.RESIDUAL,
                                                    protocol.RECORD_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, protocol.DIAGNOSTICS, 10)
+        self.lean_group = LeanGroup()
         self.create_subscription(JointState, protocol.ENCODER, self._on_encoder,
-                                 protocol.STREAM_QOS)
+                                 protocol.STREAM_QOS, callback_group=self.lean_group, raw=True)
         self.create_subscription(WrenchStamped, protocol.TORQUE, self._on_torque,
-                                 protocol.STREAM_QOS)
+                                 protocol.STREAM_QOS, callback_group=self.lean_group, raw=True)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
         self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat, clock=steady)
         self.create_timer(protocol.LIVELINESS_ASSERT_S, self._cmd_pub.assert_liveliness,
                           clock=steady)
-        self.create_timer(self.core.control_period, self._check_stale, clock=steady)
+        # every control period, from the per-step wait set (not the executor's housekeeping)
+        self.create_timer(self.core.control_period, self._check_stale, clock=steady,
+                          callback_group=self.lean_group)
         if self._state_file:
             self.create_timer(node.state_period, self._save_state, clock=steady)
         self._publish_fault(force=True)
@@ -143,11 +162,30 @@ class JointModuleNode(Node):
         self._config_warned = self._config_warned or bool(self.setup.warnings)
 
     # --- data path --------------------------------------------------------------------
-    def _on_encoder(self, msg: JointState) -> None:
-        self._collect(protocol.stamp_key(msg.header.stamp), 0, msg)
+    def _on_encoder(self, data: bytes) -> None:
+        try:
+            enc = self._encoder_layout.decode(data)
+        except cdr.CdrError as exc:
+            self._refuse(f"encoder: malformed message ({exc})")
+            return
+        self._collect(enc.sec * NS_PER_S + enc.nanosec, 0, enc)
 
-    def _on_torque(self, msg: WrenchStamped) -> None:
-        self._collect(protocol.stamp_key(msg.header.stamp), 1, msg)
+    def _on_torque(self, data: bytes) -> None:
+        try:
+            torque = self._torque_layout.decode(data)
+        except cdr.CdrError as exc:
+            self._refuse(f"torque: malformed message ({exc})")
+            return
+        self._collect(torque.sec * NS_PER_S + torque.nanosec, 1, torque)
+
+    def _refuse(self, reason: str) -> None:
+        """A buffer that is no message of its type: no stamp to answer, counted and
+        reported like any refused sample."""
+        self.core.reject(reason)
+        self.get_logger().error(f"sample rejected: {reason}", throttle_duration_sec=1.0)
+        if self._accepting:
+            self._accepting = False
+            self._publish_diagnostics()
 
     def _collect(self, key: int, slot: int, msg) -> None:
         entry = self._pending.setdefault(key, [None, None])
@@ -158,11 +196,12 @@ class JointModuleNode(Node):
                 del self._pending[old]       # a partner that never came: drop it
             self._step(entry[0], entry[1])
 
-    def _step(self, enc: JointState, torque: WrenchStamped) -> None:
-        stamp = enc.header.stamp
+    def _step(self, enc: cdr.JointStateData, torque: cdr.WrenchStampedData) -> None:
+        sec, nanosec = enc.sec, enc.nanosec
+        t = ns_to_time(sec * NS_PER_S + nanosec)     # as protocol.from_stamp reads it
         self._last_sample_wall = time.monotonic()
         if self.core.stale:
-            t_new = protocol.from_stamp(stamp)
+            t_new = t
             if self.core.last_time is not None and t_new <= self.core.last_time:
                 # the simulation (or the drive) restarted its clock while we were stale
                 self.core.resync()
@@ -170,35 +209,44 @@ class JointModuleNode(Node):
                                        "before the last one: new time base, estimates kept")
             else:
                 self.get_logger().info("measurements are back: leaving the stale state")
-        if list(enc.name) != [self.module] or len(enc.position) != 1 or len(enc.velocity) != 1:
+        if enc.names != (self.module,) or len(enc.position) != 1 or len(enc.velocity) != 1:
             out = self.core.reject(f"encoder: expected name [{self.module}] with one position "
-                                   f"and one velocity, got name {list(enc.name)}")
+                                   f"and one velocity, got name {list(enc.names)}")
         else:
-            out = self.core.step(protocol.from_stamp(stamp), enc.position[0], enc.velocity[0],
-                                 torque.wrench.torque.z)
-        self._cmd_pub.publish(protocol.command_msg(self.module, stamp, out.tau_c))
+            out = self.core.step(t, enc.position[0], enc.velocity[0], torque.tz)
+        self._cmd_pub.publish(self._command_bytes.pack(sec, nanosec, effort=(out.tau_c,)))
         accepted = out.state == OK
         if accepted:
-            self._residual_pub.publish(protocol.residual_msg(
-                self.module, stamp, residual=out.residual,
-                threshold=self.core.detector.threshold, k_hat=out.k_hat, q_d=out.q_d,
-                q=enc.position[0], tau_c=out.tau_c, tau_s=torque.wrench.torque.z,
-                fault=float(out.fault)))
+            self._publish_record(t, sec, nanosec, out, enc.position[0], torque.tz)
         else:
             self.get_logger().error(f"sample rejected: {out.reason}", throttle_duration_sec=1.0)
         changed_state, self._accepting = accepted != self._accepting, accepted
         if out.fault_rising:
-            self.get_logger().warn(f"FAULT detected at t = {protocol.from_stamp(stamp):.3f} s,"
+            self.get_logger().warn(f"FAULT detected at t = {t:.3f} s,"
                                    f" |e| = {abs(out.residual):.4g} rad/s > "
                                    f"{self.core.detector.threshold:g}")
         if self.core.detector.fault != self._fault_published:
             # on disk first, then announced: a kill right after the announcement keeps it
-            self._log_event(protocol.from_stamp(stamp), out)
+            self._log_event(t, out)
             self._save_state()
             self._publish_fault()
             self._publish_diagnostics()
         elif changed_state:
             self._publish_diagnostics()
+
+    def _publish_record(self, t: float, sec: int, nanosec: int, out, q: float,
+                        tau_s: float) -> None:
+        """The residual record of this step, every ``record_period`` of simulated time."""
+        period = self.setup.node.record_period
+        if period > 0.0 and self._record_t is not None and self._record_t <= t \
+                and t - self._record_t < period - RECORD_TOL_S:
+            return
+        self._record_t = t
+        values = {"residual": out.residual, "threshold": self.core.detector.threshold,
+                  "k_hat": out.k_hat, "q_d": out.q_d, "q": q, "tau_c": out.tau_c,
+                  "tau_s": tau_s, "fault": float(out.fault)}
+        self._residual_pub.publish(self._record_bytes.pack(
+            sec, nanosec, [values[k] for k in protocol.RESIDUAL_FIELDS]))
 
     # --- robustness -------------------------------------------------------------------
     def _check_stale(self) -> None:

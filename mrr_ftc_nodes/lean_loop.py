@@ -9,7 +9,8 @@ Python constructor. At a 1 kHz lockstep that Python layer, not DDS, is what limi
 
 How:
 
-* the per-step subscriptions and timers are created in a :class:`LeanGroup`. While no
+* the per-step subscriptions, timers and guard conditions are created in a
+  :class:`LeanGroup`. While no
   :class:`LeanLoop` runs, the group is an ordinary reentrant callback group: a node spun by
   any executor (in-process tests, composed nodes) works as usual, its per-step callbacks
   receive raw CDR ``bytes`` (subscriptions created with ``raw=True``);
@@ -36,8 +37,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
 
-HOUSEKEEPING_S = 0.02      # how often the executor serves the non-per-step entities [s]
-HOUSEKEEPING_SPINS = 2     # spin_once(0) calls per housekeeping (one callback each)
+HOUSEKEEPING_S = 0.01      # how often the executor serves the non-per-step entities [s]
+HOUSEKEEPING_SPINS = 3     # spin_once(0) calls per housekeeping (one callback each)
 
 
 class LeanGroup(ReentrantCallbackGroup):
@@ -73,15 +74,17 @@ class LeanLoop:
             if not sub.raw:
                 raise ValueError(f"{sub.topic_name}: a lean subscription must be raw")
         self._timers = [t for t in node.timers if t.callback_group is group]
+        self._guards = [g for g in node.guards if g.callback_group is group]
         self.messages = 0           # messages taken by the loop
         self.housekeeping = 0       # executor services
 
     def run(self, stop: Callable[[], bool] = lambda: False) -> None:
         """Until ``stop()`` is true or the context is shut down (SIGINT included)."""
         context = self.node.context
-        subs, timers = self._subs, self._timers
+        subs, timers, guards = self._subs, self._timers, self._guards
         sigint = SignalHandlerGuardCondition(context=context)
-        wait_set = _rclpy.WaitSet(len(subs), 1, len(timers), 0, 0, 0, context.handle)
+        wait_set = _rclpy.WaitSet(len(subs), 1 + len(guards), len(timers), 0, 0, 0,
+                                  context.handle)
         ready_of = wait_set.get_ready_entities
         self.group.served_by_executor = False
         try:
@@ -98,6 +101,8 @@ class LeanLoop:
                     wait_set.add_subscription(sub.handle)
                 for tmr in timers:
                     wait_set.add_timer(tmr.handle)
+                for guard in guards:
+                    wait_set.add_guard_condition(guard.handle)
                 wait_set.add_guard_condition(sigint.handle)
                 wait_set.wait(max(0, int((next_housekeeping - now) * 1e9)))
                 if subs:
@@ -110,6 +115,11 @@ class LeanLoop:
                         if tmr.handle.pointer in ready:
                             tmr.handle.call_timer()
                             tmr.callback()
+                if guards:
+                    ready = ready_of("guard_condition")
+                    for guard in guards:
+                        if guard.handle.pointer in ready:
+                            guard.callback()
         finally:
             self.group.served_by_executor = True
             sigint.destroy()

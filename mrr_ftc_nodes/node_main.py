@@ -2,6 +2,8 @@
 
 :func:`run` initialises rclpy with the command line, builds the node, spins it until
 shutdown (or until ``done(node)``), and always destroys the node and shuts rclpy down. A
+node with a ``lean_group`` (its per-step entities) is run by a
+:class:`~mrr_ftc_nodes.lean_loop.LeanLoop`, the executor serving the rest between steps. A
 configuration the node refuses (:class:`~mrr_ftc_nodes.core.params.ConfigError`, or a
 parameter rclpy refuses) is one line on stderr and exit status 2, not a traceback.
 """
@@ -16,6 +18,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from mrr_ftc_nodes.core.params import ConfigError
+from mrr_ftc_nodes.lean_loop import LeanLoop
 from mrr_ftc_nodes.share import configure_dds
 
 SPIN_TIMEOUT_S = 0.1     # how often ``done`` is looked at while nothing happens
@@ -31,7 +34,11 @@ def run(name: str, build: Callable[[], Node], args: list[str] | None = None, *,
         node = build()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not (done is not None and done(node)):
+        finished = (lambda: False) if done is None else (lambda: done(node))
+        group = getattr(node, "lean_group", None)
+        if group is not None:
+            LeanLoop(node, group, executor).run(stop=finished)
+        while rclpy.ok() and not finished():
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
     except (ConfigError, ParameterException) as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)

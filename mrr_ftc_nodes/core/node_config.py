@@ -31,6 +31,11 @@ class NodeConfig:
     state_period: float = setting(1.0, "how often the snapshot is written, and at every flag "
                                   "change [s]", gt=0.0)
     event_log: str = setting("", "JSON-lines log of every fault-flag change ('' = off)")
+    record_period: float = setting(
+        0.0, "the residual record (the module's view of a step, for recorders and plots) is "
+        "published at the first step at least this much simulated time after the previous "
+        "one; 0 = every step (lockstep recording), e.g. 0.01 for a live run [s]",
+        ge=0.0, le=60.0)
 
 
 NODE_SPECS = params.parameter_specs(NodeConfig)

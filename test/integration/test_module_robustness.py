@@ -13,6 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
 from mrr_ftc_nodes import protocol
@@ -75,6 +76,26 @@ def test_bad_samples_give_zero_command_and_error_then_recover():
             h.send(0.010)
             assert spin_until(ex, lambda: h.level() == DiagnosticStatus.OK)
             assert h.node.rejected == 5
+        finally:
+            h.close()
+
+
+def test_malformed_buffers_are_refused_counted_and_reported_not_answered():
+    with ros_context() as (ctx, ex):
+        h = Harness(ctx, ex)
+        try:
+            h.send(0.000)
+            good = protocol.encoder_msg("m1", 0.001, 0.0, 0.0)
+            whole = serialize_message(good)
+            for broken in (b"", b"\x00\x01\x00\x00\x01", whole[:20], b"\x00\x00" + whole[2:]):
+                rejected, n = h.node.rejected, len(h.commands)
+                h.enc.publish(broken)
+                assert spin_until(ex, lambda r=rejected: h.node.rejected == r + 1)
+                assert len(h.commands) == n                  # no stamp to answer
+                assert spin_until(ex, lambda: h.level() == DiagnosticStatus.ERROR)
+                assert "encoder: malformed message" in h.diags[-1].message
+            h.send(0.002)                                   # good input answered again
+            assert spin_until(ex, lambda: h.level() == DiagnosticStatus.OK)
         finally:
             h.close()
 

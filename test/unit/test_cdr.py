@@ -20,6 +20,7 @@ from geometry_msgs.msg import WrenchStamped
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from mrr_ftc_nodes import cdr, protocol
@@ -516,3 +517,10 @@ def test_template_bytes_over_dds_and_raw_take(monkeypatch, kind, offset):
         finally:
             raw_node.destroy_node()
             node.destroy_node()
+
+
+@given(st.integers(-2**31, 2**31 - 1), st.integers(0, 2**32 - 1))
+def test_clock_encode_reads_back_as_rosgraph_clock(sec, nanosec):
+    msg = deserialize_message(cdr.encode_clock(sec, nanosec), Clock)
+    assert (msg.clock.sec, msg.clock.nanosec) == (sec, nanosec)
+    assert cdr.encode_clock(sec, nanosec)[4:] == serialize_message(msg)[4:12]
