@@ -13,6 +13,12 @@ realtime step state machine, counters, detach policies). The shell here only mov
 * realtime: a steady-clock timer at control_rate * realtime_factor finishes and begins a
   step per tick.
 
+The per-step entities (command subscriptions taken as CDR bytes, the realtime timer, the
+stepping guard condition) are in a :class:`~mrr_ftc_nodes.lean_loop.LeanGroup`, served by a
+:class:`~mrr_ftc_nodes.lean_loop.LeanLoop` from ``main()``; samples and /clock are published
+as CDR bytes (:mod:`mrr_ftc_nodes.cdr`), ordinary messages on the wire. The liveliness
+events, parameter services and the housekeeping timer stay with the executor.
+
 A module is noticed lost through the liveliness of its command writer (lease
 ``protocol.LIVELINESS_LEASE_S``) and live once that writer is alive and the bridge's encoder
 and torque writers matched its readers (:class:`~mrr_sim_bridge.bridge_core.LiveSet`).
@@ -40,11 +46,13 @@ from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from mrr_ftc_nodes import node_main, protocol, ros_params
+from mrr_ftc_nodes import cdr, node_main, protocol, ros_params
 from mrr_ftc_nodes.core import status as st
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.core.schema import build_group
+from mrr_ftc_nodes.core.timebase import NS_PER_S
 from mrr_ftc_nodes.diagnostics import diagnostic_array
+from mrr_ftc_nodes.lean_loop import LeanGroup
 from mrr_ftc_nodes.state_store import write_state
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.bridge_core import BridgeCore
@@ -113,7 +121,9 @@ class BridgeNode(Node):
                                                 event_callbacks=quiet)
         self._diag_pub = self.create_publisher(DiagnosticArray, protocol.DIAGNOSTICS, 10,
                                                event_callbacks=quiet)
+        self.lean_group = LeanGroup()
         self._enc_pub, self._tq_pub, self._cmd_sub = {}, {}, {}
+        self._enc_bytes, self._tq_bytes = {}, {}
         for m in self.scenario.names:
             self._enc_pub[m] = self.create_publisher(
                 JointState, protocol.topic(m, protocol.ENCODER), protocol.STREAM_QOS,
@@ -121,16 +131,21 @@ class BridgeNode(Node):
             self._tq_pub[m] = self.create_publisher(
                 WrenchStamped, protocol.topic(m, protocol.TORQUE), protocol.STREAM_QOS,
                 event_callbacks=quiet)
-            self._cmd_sub[m] = self.create_subscription(
+            self._enc_bytes[m] = cdr.JointStateTemplate(m, [m], 1, 1)
+            self._tq_bytes[m] = cdr.WrenchStampedTemplate(m)
+            self._cmd_sub[m] = sub = self.create_subscription(
                 JointState, protocol.topic(m, protocol.COMMAND), self._command_cb(m),
-                protocol.COMMAND_QOS,
+                protocol.COMMAND_QOS, callback_group=self.lean_group, raw=True,
                 event_callbacks=SubscriptionEventCallbacks(
                     liveliness=self._liveliness_cb(m), use_default_callbacks=False))
+            for handler in sub.event_handlers:     # liveliness: served by the executor
+                handler.callback_group = self.default_callback_group
+                self.default_callback_group.add_entity(handler)
         ros_params.add_on_set_check(self, (*PARAMETERS, *runtime_parameters(self.scenario)),
                                     self._apply_changes)
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._kick = self.create_guard_condition(self._on_kick)
+        self._kick = self.create_guard_condition(self._on_kick, self.lean_group)
         self._tick_timer = self.create_timer(TICK_S, self._on_tick, clock=steady)
         self._diag_timer = self.create_timer(DIAG_PERIOD_S, self._publish_diagnostics,
                                              clock=steady)
@@ -138,7 +153,7 @@ class BridgeNode(Node):
         if self.core.mode == "realtime":
             period = 1.0 / (self.scenario.control_rate * self.realtime_factor)
             self._rt_timer = self.create_timer(period, self._on_realtime_tick, clock=steady,
-                                               autostart=False)
+                                               autostart=False, callback_group=self.lean_group)
         self.get_logger().info(
             f"scenario '{self.scenario.name}': {len(self.scenario.names)} modules "
             f"({', '.join(self.scenario.names)}), {self.scenario.control_rate:g} Hz control, "
@@ -236,10 +251,16 @@ class BridgeNode(Node):
 
     def _command_cb(self, module: str):
         core = self.core
+        layout = cdr.JointStateDecoder(module, [module], n_effort=1)
 
-        def cb(msg: JointState) -> None:
-            core.offer_command(module, protocol.stamp_key(msg.header.stamp), msg.name,
-                               msg.effort, time.monotonic())
+        def cb(data: bytes) -> None:
+            try:
+                cmd = layout.decode(data)
+            except cdr.CdrError:
+                core.offer_command(module, -1, (), (), time.monotonic())   # counted invalid
+                return
+            core.offer_command(module, cmd.sec * NS_PER_S + cmd.nanosec, cmd.names,
+                               cmd.effort, time.monotonic())
             if core.mode == "lockstep" and core.complete:
                 self._advance()
         return cb
@@ -318,15 +339,18 @@ class BridgeNode(Node):
             self._on_done()
             return None
         t = step.t
+        sec, nanosec = divmod(step.key, NS_PER_S)
         if self._clock_t is None or t < self._clock_t \
                 or t - self._clock_t >= self.clock_period - EVENT_TOL_S:
-            self._clock_pub.publish(ClockMsg(clock=protocol.to_stamp(t)))
+            self._clock_pub.publish(cdr.encode_clock(sec, nanosec))
             self._clock_t = t
         for s in step.samples:
             if s.encoder:
-                self._enc_pub[s.name].publish(protocol.encoder_msg(s.name, t, s.q, s.qdot))
+                self._enc_pub[s.name].publish(
+                    self._enc_bytes[s.name].pack(sec, nanosec, (s.q,), (s.qdot,)))
             if s.torque:
-                self._tq_pub[s.name].publish(protocol.torque_msg(s.name, t, s.tau_s))
+                self._tq_pub[s.name].publish(self._tq_bytes[s.name].pack(sec, nanosec,
+                                                                         tz=s.tau_s))
         return step
 
     def _advance(self, force: bool = False) -> None:
