@@ -10,7 +10,8 @@ import pybullet
 import pytest
 from pybullet_utils.bullet_client import BulletClient
 
-from mrr_sim_bridge.physics.chain import GRAVITY, ChainPlant
+from mrr_sim_bridge.physics.chain import ChainPlant
+from mrr_sim_bridge.physics.client import GRAVITY
 from mrr_sim_bridge.physics.hardware import (
     ActuatorSpec,
     EncoderSpec,
