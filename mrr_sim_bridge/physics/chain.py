@@ -6,14 +6,13 @@ constraints), sensors (torque sensor eq. 8, encoders), checks (argument checks).
 
 Model (paper eqs 4-8, parallel joint axes z, base first):
 
-* Rotor i sits in module i on link i-1 (module 1: on the fixed base); its angle relative to the
-  housing is gamma_i*q_i, its absolute speed a_i.q_dot with a_i[k] = gamma_i (k = i), 1 (k < i),
-  0 (k > i). Rotor mass is lumped into the link that carries it (LinkSpec.mass); rotors are
-  axisymmetric, so they add only M_rot = sum_i I_mi a_i a_i^T (constant) to the inertia and no
-  Coriolis term. Row i of M_tot q_dd = Q - bias is then eq. (6) with delta_i = I_mi sum_{j<i}
-  q_dd_j (eq. 7) and the link-side coupling torque tau_Ji.
+* Rotor i sits in module i on link i-1 (module 1: on the fixed base), its absolute speed
+  a_i.q_dot; rotors add only the constant M_rot = sum_i I_mi a_i a_i^T to the inertia
+  (chain_model.rotor_inertia). Row i of M_tot q_dd = Q - bias is then eq. (6) with delta_i =
+  I_mi sum_{j<i} q_dd_j (eq. 7) and the link-side coupling torque tau_Ji.
 * M_tot(q) = M_link(q) + M_rot; M_link and bias = C(q, q_dot) q_dot + g(q) come from pybullet
-  (calculateMassMatrix / calculateInverseDynamics on the body of urdf.build_urdf, see client).
+  (calculateMassMatrix / calculateInverseDynamics on the body of urdf.build_urdf, see client),
+  as in chain_model.ChainModel, the same rigid-body model on its own for the baselines.
 * Generalised force Q_i = gamma_i (K_tau_i tau_ci - f_i(q_dot_i)), f_i of eq. (4) with sat =
   sign, sat(0) = 0 (eq. 5); tau_ci the commanded rotor-side motor torque, K_tau_i in [0, 1].
 * Coupling torque at the sensor (gear output -> link): tau_Ji = Q_i - gamma_i I_mi a_i.q_dd,
@@ -45,6 +44,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .chain_model import rotor_inertia
 from .checks import joint_index, joint_vector, validate_modules
 from .client import GRAVITY, ChainWorld
 from .client import quiet_client as _quiet_client  # noqa: F401 (baselines.py, see below)
@@ -100,11 +100,7 @@ class ChainPlant:
         self._masses = [float(m.link.mass) for m in modules]
 
         # Constant part of the step matrix: M_rot + h/2 D.
-        a = np.zeros((n, n))
-        for i in range(n):
-            a[i, :i] = 1.0
-            a[i, i] = g[i]
-        self._m_rot = np.einsum("i,ij,ik->jk", np.asarray(self._rotor), a, a)
+        self._m_rot = rotor_inertia(g, self._rotor)
         self._c_np = self._m_rot + 0.5 * h * np.diag(self._d_joint)
         self._c_rows = self._c_np.tolist()
         self._solve = make_solver(n, self._c_rows, self._c_np)

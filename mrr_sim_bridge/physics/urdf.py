@@ -3,7 +3,7 @@
 M_link(q) and bias = C(q, q_dot) q_dot + g(q) of the motor/link equation (6) come from a body
 built from this text (see :mod:`.client`): rods along x, continuous joints about z, the tip
 payload as a point mass on a fixed link. Rotors are not in it: their constant inertia M_rot
-(eqs 6-7) is added by the plant.
+(eqs 6-7) is added by :func:`.chain_model.rotor_inertia`.
 """
 from __future__ import annotations
 
