@@ -42,8 +42,10 @@ import numpy as np
 
 from mrr_ftc_nodes.core.controller import AdaptiveController, ControlOutput, boundary_sat
 from mrr_ftc_nodes.core.params import ModuleConfig, NominalModel
-from mrr_sim_bridge.physics.chain_model import PYTHON_UPTO, ChainModel
+from mrr_sim_bridge.physics.chain_model import ChainModel
 from mrr_sim_bridge.scenario import Scenario
+
+PYTHON_UPTO = 8    # chains up to this long: plain-Python linear algebra (faster than numpy)
 
 
 def nominal_friction(nominal: NominalModel, w: float, sign: float) -> float:

@@ -42,9 +42,9 @@ import numpy as np
 
 from mrr_ftc_nodes.core.observer import VelocityObserver
 from mrr_ftc_nodes.core.params import ConfigError, ModuleConfig, NominalModel
-from mrr_sim_bridge.baselines.controllers import nominal_friction
+from mrr_sim_bridge.baselines.controllers import PYTHON_UPTO, nominal_friction
 from mrr_sim_bridge.baselines.method import DEFAULT_GMO_GAIN
-from mrr_sim_bridge.physics.chain_model import PYTHON_UPTO, ChainModel
+from mrr_sim_bridge.physics.chain_model import ChainModel
 
 CLEAR_AFTER_S = 1.0  # an alarm episode ends after this long below threshold (alarm counting)
 

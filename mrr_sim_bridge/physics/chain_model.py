@@ -1,18 +1,36 @@
-"""The rigid-body model of a whole chain for the centralised baselines (computed torque,
-momentum observer): an independent pybullet world built from the same hardware list."""
+"""Rigid-body model of the whole chain: M_tot(q) = M_link(q) + M_rot and C(q, q_dot) q_dot + g(q).
+
+The inertia and bias terms of eq. (6) for all joints at once, built exactly as the plant
+(:class:`.chain.ChainPlant`) builds them: links from :func:`.urdf.build_urdf` in a private
+pybullet world of :mod:`.client`, rotors as the constant M_rot of :func:`rotor_inertia`.
+
+Rotor i sits in module i on link i-1 (module 1: on the fixed base); its angle relative to the
+housing is gamma_i*q_i, its absolute speed a_i.q_dot with a_i[k] = gamma_i (k = i), 1 (k < i),
+0 (k > i). Rotor mass is lumped into the link that carries it (LinkSpec.mass); rotors are
+axisymmetric, so they add only M_rot = sum_i I_mi a_i a_i^T (constant) to the inertia and no
+Coriolis term. Row i of M_tot q_dd = Q - bias is then eq. (6) with delta_i = I_mi sum_{j<i}
+q_dd_j (eq. 7). The centralised baselines use :class:`ChainModel` as their model of the chain.
+"""
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 
 import numpy as np
-import pybullet
 
-from mrr_sim_bridge.physics.chain import GRAVITY, _quiet_client, build_urdf
-from mrr_sim_bridge.physics.hardware import ModuleHardware
+from .client import ChainWorld
+from .hardware import ModuleHardware
 
-PYTHON_UPTO = 8    # chains up to this long: plain-Python linear algebra (faster than numpy)
+__all__ = ["ChainModel", "rotor_inertia"]
+
+
+def rotor_inertia(gear_ratios: Sequence[float], rotor_inertias: Sequence[float]) -> np.ndarray:
+    """M_rot = sum_i I_mi a_i a_i^T (see the module docstring), n x n."""
+    n = len(gear_ratios)
+    a = np.zeros((n, n))
+    for i in range(n):
+        a[i, :i] = 1.0
+        a[i, i] = gear_ratios[i]
+    return np.einsum("i,ij,ik->jk", np.asarray(rotor_inertias), a, a)
 
 
 class ChainModel:
@@ -24,29 +42,14 @@ class ChainModel:
 
     def __init__(self, hardware: Sequence[ModuleHardware], *, gravity: bool,
                  payload_mass: float = 0.0):
+        self._world = None
         self.n = n = len(hardware)
         self.gamma = np.array([float(m.actuator.gear_ratio) for m in hardware])
         rotor = np.array([float(m.actuator.rotor_inertia) for m in hardware])
-        a = np.zeros((n, n))
-        for i in range(n):
-            a[i, :i] = 1.0
-            a[i, i] = self.gamma[i]
-        self.m_rot = np.einsum("i,ij,ik->jk", rotor, a, a)
-        self._client = p = _quiet_client()
-        p.setGravity(0.0, -GRAVITY if gravity else 0.0, 0.0)
-        fd, path = tempfile.mkstemp(prefix="mrr_model_", suffix=".urdf")
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(build_urdf(hardware, payload_mass))
-            self._body = p.loadURDF(path, useFixedBase=True,
-                                    flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
-        finally:
-            os.unlink(path)
-        for j in range(-1, p.getNumJoints(self._body)):
-            p.changeDynamics(self._body, j, linearDamping=0.0, angularDamping=0.0,
-                             jointDamping=0.0)
-        self._mm = p.calculateMassMatrix
-        self._id = p.calculateInverseDynamics
+        self.m_rot = rotor_inertia(self.gamma, rotor)
+        self._world = world = ChainWorld(hardware, gravity=gravity)
+        world.select(payload_mass)
+        self._body, self._mm, self._id = world.body, world.calc_mm, world.calc_id
         self._zeros = [0.0] * n
         self._m_rot_rows = self.m_rot.tolist()
         self.gamma_list = self.gamma.tolist()
@@ -64,15 +67,12 @@ class ChainModel:
         return self._id(self._body, list(q), list(qdot), self._zeros)
 
     def close(self) -> None:
-        if self._client is not None:
-            try:
-                self._client.disconnect()
-            except pybullet.error:
-                pass
-            self._client = None
+        """Disconnect the private pybullet client (idempotent)."""
+        if self._world is not None:
+            self._world.close()
 
     def __del__(self):
         try:
             self.close()
-        except Exception:
+        except Exception:  # interpreter shutdown: pybullet may already be gone
             pass

@@ -32,7 +32,7 @@ __all__ = [
 ]
 
 
-def _real(value: object, path: str) -> float:
+def real_number(value: object, path: str) -> float:
     """`value` as a finite float, or ValueError naming `path`."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{path}: must be a real number, got {value!r}")
@@ -42,8 +42,8 @@ def _real(value: object, path: str) -> float:
     return x
 
 
-def _non_negative(value: object, path: str) -> float:
-    x = _real(value, path)
+def non_negative(value: object, path: str) -> float:
+    x = real_number(value, path)
     if x < 0.0:
         raise ValueError(f"{path}: must be >= 0, got {value!r}")
     return x
