@@ -24,6 +24,7 @@ import yaml
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from mrr_ftc_nodes.lean_loop import LeanLoop
 from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.bridge_node import BridgeNode
@@ -84,13 +85,17 @@ def run_bridge(raw: dict, *, mode: str = "lockstep", kill_at: float | None = Non
         ex.add_node(bridge)
         killed = None
         deadline = time.monotonic() + wall_limit
+
+        def finished() -> bool:
+            nonlocal killed
+            if kill_at is not None and killed is None and bridge.core.k * \
+                    scen.control_period >= kill_at:
+                os.kill(procs[-1].pid, signal.SIGKILL)
+                killed = time.monotonic()
+            return bridge.done or time.monotonic() >= deadline
+
         try:
-            while not bridge.done and time.monotonic() < deadline:
-                ex.spin_once(timeout_sec=0.05)
-                if kill_at is not None and killed is None and bridge.core.k * \
-                        scen.control_period >= kill_at:
-                    os.kill(procs[-1].pid, signal.SIGKILL)
-                    killed = time.monotonic()
+            LeanLoop(bridge, bridge.lean_group, ex).run(stop=finished)   # as the node's main()
             return bridge.core.summary(), killed
         finally:
             ex.shutdown()

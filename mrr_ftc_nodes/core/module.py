@@ -68,6 +68,8 @@ class JointModuleCore:
         self._blend: tuple[float, float, float] | None = None   # t0, start error, its rate
         self._tau_applied = 0.0
         self._residual = 0.0
+        self._max_gap = max(config.input.max_gap, 5.0 * control_period)
+        self._handing_over = False     # the start blend is still far from q_d
 
     def step(self, t: float, q: float, qdot: float, tau_s: float) -> ModuleOutput:
         """One control step from this module's own measurement at time ``t``."""
@@ -76,11 +78,16 @@ class JointModuleCore:
         if reason:
             return self.reject(reason)
         self.samples, self.stale, self._reason = self.samples + 1, False, ""
+        if self._t_prev is not None and t - self._t_prev > self._max_gap:
+            self.resync()                  # cut off meanwhile: a hand-over, not a period
+            self.gaps += 1
         first = self._t_prev is None
         dt = self.control_period if first else t - self._t_prev
         self._t_prev = t
         residual = self.observer.update(dt, qdot, tau_s, self._tau_applied)
         self._residual = residual
+        if self._handing_over:
+            self.detector.rearm()          # armed arm_delay after the hand-over, not during
         rising = self.detector.update(t, residual)
         if rising:
             self.health.restart()
@@ -93,6 +100,7 @@ class JointModuleCore:
             q_d0 = q_d
             q_d, qdot_d, qddot_d = self._blended(t, q_d, qdot_d, qddot_d)
             adapt = abs(q_d - q_d0) <= self.config.controller.start_adaptation_hold
+        self._handing_over = not adapt
         out = self.controller.update(self.control_period, q, qdot, tau_s, q_d, qdot_d, qddot_d,
                                      adapt)
         self._tau_applied = out.tau_c
@@ -102,6 +110,7 @@ class JointModuleCore:
     # --- status: what the node reports ------------------------------------------------
     samples = 0          # samples offered (step and reject), per instance once counted
     rejected = 0         # of which refused
+    gaps = 0             # hand-overs after a gap longer than input.max_gap
     stale = False        # no measurement for input.timeout (mark_stale), until the next one
     _reason = ""         # why the last sample was refused, '' when it was accepted
 
@@ -125,7 +134,7 @@ class JointModuleCore:
     def continue_status(self, previous: JointModuleCore) -> None:
         """Take over the counters and the stale/refused state of the core this one replaces
         (a node rebuilds its core when parameters change; its report goes on)."""
-        self.samples, self.rejected = previous.samples, previous.rejected
+        self.samples, self.rejected, self.gaps = previous.samples, previous.rejected, previous.gaps
         self.stale, self._reason = previous.stale, previous._reason
 
     def status(self) -> st.Status:
@@ -145,7 +154,8 @@ class JointModuleCore:
         return st.Status(level, message, {
             "residual": f"{self._residual:.6g}", "threshold": f"{self.detector.threshold:.6g}",
             "k_hat": f"{self.health.k_hat:.4f}", "state": state,
-            "samples": str(self.samples), "rejected": str(self.rejected)})
+            "samples": str(self.samples), "rejected": str(self.rejected),
+            "gaps": str(self.gaps)})
 
     @property
     def last_time(self) -> float | None:

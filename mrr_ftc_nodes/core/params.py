@@ -183,6 +183,12 @@ class InputConfig:
         1.0, "no complete measurement for this long (steady clock) = stale: zero command, "
         "diagnostics STALE; a lockstep simulation may pause, so keep it above its pauses [s]",
         gt=0.0, le=3600.0)
+    max_gap: float = setting(
+        0.1, "a gap between two accepted samples longer than this, or than 5 control periods "
+        "(in the samples' own time), is a hand-over, not a control period: the module was cut "
+        "off (the bridge braked its joint, or it held the last command), so the observer, the "
+        "detector's arming, the K_tau filters and the start blend restart from the sample "
+        "after it, estimates and latched flag kept [s]", gt=0.0, le=3600.0)
 
 
 @dataclass(frozen=True)

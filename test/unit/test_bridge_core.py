@@ -2,6 +2,7 @@
 counters, misses, policies (brake, limp, detach), run-time changes, live-set bookkeeping."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -10,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mrr_ftc_nodes.core.module import JointModuleCore
 from mrr_ftc_nodes.core.timebase import to_ns as stamp_key_of
 from mrr_sim_bridge import runner, scenario
 from mrr_sim_bridge.bridge_core import FIRST_STEP_TIMEOUT_S, BridgeCore
@@ -575,3 +577,32 @@ def test_bridge_core_imports_no_ros_package():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def braked_interval_flags(max_gap: float) -> dict[str, list[float]]:
+    """Section V in lockstep with the modules' cores; m3 is braked for 0.3 s from t = 1 s
+    (lost: it gets no samples) and then answers again; the detections of every module.
+    (Braking a moving joint also jolts its neighbours through the coupling, and their
+    detectors see that: a known limit, see the README; here only the braked module counts.)"""
+    s = scen(2.5, events=[])
+    core = make_core(s)
+    cores = {}
+    for name, c in zip(s.names, runner.build_cores(s), strict=True):
+        config = dataclasses.replace(c.config, input=dataclasses.replace(
+            c.config.input, max_gap=max_gap))
+        cores[name] = JointModuleCore(config, c.trajectory, c.control_period)
+    while (step := core.begin_step(now=0.0)) is not None:
+        if abs(step.t - 1.0) < 0.5e-3:
+            lose(core, "m3")
+        if abs(step.t - 1.3) < 0.5e-3:
+            core.set_live("m3", True, now=0.0)
+        answer(core, step, cores)
+        core.finish_step()
+    assert core.counters["m3"].accepted < core.n_steps - 250      # it really was cut off
+    return {name: list(c.detector.detections) for name, c in cores.items()}
+
+
+def test_a_module_braked_while_cut_off_raises_no_fault_when_it_answers_again():
+    assert braked_interval_flags(max_gap=0.1)["m3"] == []
+    # the same run read as one long control period (the gap rule off) is a false fault
+    assert braked_interval_flags(max_gap=3600.0)["m3"] != []

@@ -117,6 +117,8 @@ def test_adaptation_holds_while_the_start_blend_is_far_from_the_trajectory():
     assert min(offsets) > config.controller.start_adaptation_hold
     assert core.controller.theta_hat == resumed
     late = t0 + 25 * config.controller.start_blend_time   # blend over: tracking error adapts
+    for k in range(int(1.0 / DT), int(round((late - t0) / DT))):   # samples without a gap
+        core.step(t0 + k * DT, q_braked, 0.0, 0.0)
     traj = paper_sec5()
     for k in range(200):
         q_d, qdot_d, _ = traj(late + k * DT)

@@ -28,7 +28,8 @@ def test_waiting_then_tracking_with_its_values():
     c.step(0.0, 0.0, 0.0, 0.0)
     s = c.status()
     assert (s.level, s.message, s.values["state"]) == (st.OK, "tracking", "ok")
-    assert set(s.values) == {"residual", "threshold", "k_hat", "state", "samples", "rejected"}
+    assert set(s.values) == {"residual", "threshold", "k_hat", "state", "samples", "rejected",
+                            "gaps"}
     assert s.values["threshold"] == "0.01" and s.values["samples"] == "1"
 
 
