@@ -70,7 +70,8 @@ class JointModuleNode(Node):
         if not MODULE_NAME.match(module or ""):
             raise ConfigError(f"module: must match {MODULE_NAME.pattern} (a ROS name), got "
                               f"{module!r}")
-        super().__init__("joint_module", namespace=protocol.namespace(module), **node_kwargs)
+        super().__init__(protocol.MODULE_NODE, namespace=protocol.namespace(module),
+                         **node_kwargs)
         self.module = module
         self.resumed = False
         ros_params.declare(self, [MODULE_SPEC], describe_allowed=False,
@@ -335,7 +336,7 @@ def _module_from_args(context) -> str:
 
 
 def main(args: list[str] | None = None) -> int:
-    return node_main.run("joint_module", lambda: JointModuleNode(
+    return node_main.run(protocol.MODULE_NODE, lambda: JointModuleNode(
         _module_from_args(rclpy.get_default_context())), args)
 
 

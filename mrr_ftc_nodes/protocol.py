@@ -42,6 +42,7 @@ from sensor_msgs.msg import JointState
 from mrr_ftc_nodes.core import timebase
 
 NAMESPACE_ROOT = "/mrr"
+MODULE_NODE = "joint_module"     # node name of every module, in namespace(module)
 ENCODER = "encoder"
 TORQUE = "torque"
 COMMAND = "command"

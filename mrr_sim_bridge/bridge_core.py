@@ -60,7 +60,7 @@ from mrr_sim_bridge.closed_loop import (
     apply_event,
     build_plant,
 )
-from mrr_sim_bridge.detach_policy import truncated_plant
+from mrr_sim_bridge.detach_policy import DETACH_GRACE_S, DETACH_PENDING, truncated_plant
 from mrr_sim_bridge.loss import LossChannel
 from mrr_sim_bridge.physics import ChainPlant
 from mrr_sim_bridge.report import Recorder
@@ -71,11 +71,6 @@ SUSPECT_GRACE_S = 0.1  # a suspect (see BridgeCore.set_live) must answer within 
 # their command writers before those have matched its reader, and a step-0 command reaches
 # it only once they have (COMMAND_QOS keeps it for that), measured up to about 1 s here.
 FIRST_STEP_TIMEOUT_S = 5.0
-# Policy 'detach': a lost module is braked at once and removed only once its node has left
-# the graph or this long has passed without it coming back: a node that stalled past its
-# liveliness lease (it is not dead) is released instead of losing its hardware.
-DETACH_GRACE_S = 1.0
-DETACH_PENDING = "brake (detach pending)"
 
 
 class BridgeCore:
@@ -224,6 +219,11 @@ class BridgeCore:
         """Module ``name``'s node has left the ROS graph (True) or is in it (False): a lost
         module whose node is gone is detached without waiting for the grace."""
         (self.gone.add if gone else self.gone.discard)(name)
+
+    @property
+    def detach_pending(self) -> frozenset[str]:
+        """Lost modules braked while their detach grace runs."""
+        return frozenset(self._detach_due)
 
     @property
     def suspects(self) -> frozenset[str]:

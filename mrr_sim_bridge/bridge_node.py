@@ -94,7 +94,7 @@ class BridgeNode(Node):
         try:
             self.core = BridgeCore(self.scenario, mode=cfg.mode, policy=cfg.detach_policy,
                                    step_timeout=cfg.step_timeout, duration=cfg.duration,
-                                   record=record)
+                                   record=record, detach_grace=cfg.detach_grace)
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
         self.wait_for = cfg.wait_for_modules
@@ -302,6 +302,11 @@ class BridgeNode(Node):
         self._poll_counts(now)
         self._poll_live(now)
         core = self.core
+        if core.detach_pending:               # their nodes still in the graph?
+            present = {ns for name, ns in self.get_node_names_and_namespaces()
+                       if name == protocol.MODULE_NODE}
+            for module in core.detach_pending:
+                core.set_gone(module, protocol.namespace(module) not in present)
         if core.phase is Phase.WAITING:
             missing = [m for m in self.wait_for if m not in core.live]
             waited = now - self._created

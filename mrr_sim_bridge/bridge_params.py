@@ -19,6 +19,7 @@ from mrr_ftc_nodes.core.schema import (
     setting,
     spec,
 )
+from mrr_sim_bridge.detach_policy import DETACH_GRACE_S
 from mrr_sim_bridge.scenario import Scenario
 
 __all__ = ["FAULT_PREFIX", "MODES", "PARAMETERS", "PAYLOAD_RANGE", "POLICIES", "BridgeConfig",
@@ -46,6 +47,11 @@ class BridgeConfig:
     detach_policy: str = _fixed("brake", "joint of a module whose node is not live: 'brake' "
                                 "(locked), 'limp' (zero motor torque), 'detach' (module and "
                                 "distal links removed from the chain) [-]", choices=POLICIES)
+    detach_grace: float = _fixed(DETACH_GRACE_S, "detach_policy 'detach': a lost module's "
+                                 "joint is braked at once and removed only once its node has "
+                                 "left the ROS graph or stayed silent this long; a module "
+                                 "answering within it is released (a stalled node is not a "
+                                 "dead one); 0 = remove at once [s]", ge=0.0, le=60.0)
     wait_for_modules: tuple = _fixed((), "modules whose nodes must be live before the first "
                                      "step; default: every module of the scenario [module "
                                      "names]", items=str)

@@ -3,8 +3,12 @@
 * ``brake``  -- the joint is locked (``plant.set_joint_locked``) and commanded zero torque;
   released when the module is attached again;
 * ``limp``   -- zero command, the joint free;
-* ``detach`` -- the module and every link distal to it (with the tip payload they carry) are
-  removed: :func:`truncated_plant` rebuilds the plant from the truncated hardware list.
+* ``detach`` -- the joint is braked at once; once the module's node has left the ROS graph,
+  or it stayed silent for ``detach_grace`` (DETACH_GRACE_S), the module and every link
+  distal to it (with the tip payload they carry) are removed: :func:`truncated_plant`
+  rebuilds the plant from the truncated hardware list. A module that answers within the
+  grace is released instead: a node that stalled past its liveliness lease is not a dead
+  one.
   Removed hardware is gone for the rest of the run: a node that comes back is logged, not
   attached.
 """
@@ -13,6 +17,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from mrr_sim_bridge.physics import ChainPlant
+
+DETACH_GRACE_S = 1.0
+DETACH_PENDING = "brake (detach pending)"
 
 
 def truncated_plant(old: ChainPlant, index: int, seed: int,
