@@ -84,6 +84,7 @@ class JointModuleNode(Node):
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
         node = self.setup.node
+        self.latency = node.latency            # applied by main() (node_main)
         self._state_file = node.state_file
         self._event_log = EventLog(node.event_log) if node.event_log else None
         self._resume()

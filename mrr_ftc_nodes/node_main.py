@@ -3,7 +3,8 @@
 :func:`run` initialises rclpy with the command line, builds the node, spins it until
 shutdown (or until ``done(node)``), and always destroys the node and shuts rclpy down. A
 node with a ``lean_group`` (its per-step entities) is run by a
-:class:`~mrr_ftc_nodes.lean_loop.LeanLoop`, the executor serving the rest between steps. A
+:class:`~mrr_ftc_nodes.lean_loop.LeanLoop`, the executor serving the rest between steps; a
+node's ``latency`` settings (:mod:`mrr_ftc_nodes.core.latency`) are applied before. A
 configuration the node refuses (:class:`~mrr_ftc_nodes.core.params.ConfigError`, or a
 parameter rclpy refuses) is one line on stderr and exit status 2, not a traceback.
 """
@@ -17,6 +18,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from mrr_ftc_nodes.core import latency
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.lean_loop import LeanLoop
 from mrr_ftc_nodes.share import configure_dds
@@ -32,6 +34,8 @@ def run(name: str, build: Callable[[], Node], args: list[str] | None = None, *,
     node = None
     try:
         node = build()
+        for line in latency.apply(getattr(node, "latency", None) or latency.LatencyConfig()):
+            node.get_logger().info(line)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         finished = (lambda: False) if done is None else (lambda: done(node))

@@ -49,7 +49,7 @@ from sensor_msgs.msg import JointState
 from mrr_ftc_nodes import cdr, node_main, protocol, ros_params
 from mrr_ftc_nodes.core import status as st
 from mrr_ftc_nodes.core.params import ConfigError
-from mrr_ftc_nodes.core.schema import build_group
+from mrr_ftc_nodes.core.schema import build_group, unflatten
 from mrr_ftc_nodes.core.timebase import NS_PER_S
 from mrr_ftc_nodes.diagnostics import diagnostic_array
 from mrr_ftc_nodes.lean_loop import LeanGroup
@@ -97,6 +97,7 @@ class BridgeNode(Node):
                                    record=record, detach_grace=cfg.detach_grace)
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
+        self.latency = cfg.latency
         self.wait_for = cfg.wait_for_modules
         self.start_timeout = cfg.start_timeout
         self.realtime_factor = cfg.realtime_factor
@@ -185,7 +186,7 @@ class BridgeNode(Node):
         ros_params.declare(self, runtime_parameters(scenario), describe_allowed=False)
         values |= ros_params.declare(self, [s for s in PARAMETERS if s.name == wait],
                                      describe_allowed=False, defaults={wait: scenario.names})
-        config = build_group(BridgeConfig, values, "")
+        config = build_group(BridgeConfig, unflatten(values), "")
         config.check_modules(scenario.names)
         return scenario, config
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from mrr_ftc_nodes.core.latency import LatencyConfig
 from mrr_ftc_nodes.core.names import MODES, POLICIES
 from mrr_ftc_nodes.core.schema import (
     ConfigError,
@@ -73,6 +74,7 @@ class BridgeConfig:
                                  "diagnostics), the control uses the sample stamps, and each "
                                  "/clock message costs every use_sim_time node a callback [s]",
                                  ge=0.0, le=1.0)
+    latency: LatencyConfig = LatencyConfig()
     summary_file: str = _fixed("", "write the end-of-run summary (steps, counters, "
                                "reconfigurations) there as JSON, atomically; '' = only log it "
                                "[file]")

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from mrr_ftc_nodes.core import params, schema
+from mrr_ftc_nodes.core.latency import LatencyConfig
 from mrr_ftc_nodes.core.params import ModuleConfig
 from mrr_ftc_nodes.core.schema import setting
 from mrr_ftc_nodes.core.trajectory import SineTrajectory, TrajectoryConfig
@@ -31,6 +32,7 @@ class NodeConfig:
     state_period: float = setting(1.0, "how often the snapshot is written, and at every flag "
                                   "change [s]", gt=0.0)
     event_log: str = setting("", "JSON-lines log of every fault-flag change ('' = off)")
+    latency: LatencyConfig = LatencyConfig()
     record_period: float = setting(
         0.0, "the residual record (the module's view of a step, for recorders and plots) is "
         "published at the first step at least this much simulated time after the previous "

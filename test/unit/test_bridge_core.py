@@ -563,7 +563,7 @@ def test_parameter_schema():
             assert check_choice(p, p.default) == ""
             assert "must be one of" in check_choice(p, "nonsense")
         if p.low is not None:
-            assert isinstance(p.default, float) and p.low <= p.default <= p.high
+            assert isinstance(p.default, int | float) and p.low <= p.default <= p.high
     s = scen()
     runtime = {p.name: p for p in runtime_parameters(s)}
     assert set(runtime) == {"payload_mass", "fault.m1", "fault.m2", "fault.m3"}

@@ -1,0 +1,61 @@
+"""Process settings for a live (realtime) run: scheduling priority and the garbage collector.
+
+Both nodes declare :class:`LatencyConfig` as their ``latency.*`` parameters and apply it once
+at start (:func:`apply`), before their loop runs. Nothing is changed by default.
+
+* ``rt_priority`` > 0: ``SCHED_FIFO`` at that priority (Linux; needs root or
+  ``CAP_SYS_NICE``/``RLIMIT_RTPRIO``). A node woken by its samples then runs before the
+  ordinary processes of the machine instead of waiting for its time slice. Every node of
+  the stack only ever blocks in its wait set, so it cannot starve the others; the kernel's
+  RT throttling (``sched_rt_runtime_us``) bounds it anyway. Refused by the OS: reported,
+  the node runs on with the normal policy.
+* ``gc_freeze``: ``gc.freeze()`` after start-up moves every object allocated so far to a
+  permanent generation, so later collections scan only what the loop allocates (the ROS
+  type support and the node itself are large); with ``gc_threshold`` the young-generation
+  threshold (700 by default) is raised so that collections are rarer.
+
+ROS-free: plain ``os`` and ``gc`` calls; the outcome is returned as text for the log.
+"""
+from __future__ import annotations
+
+import gc
+import os
+from dataclasses import dataclass
+
+from mrr_ftc_nodes.core.schema import setting
+
+
+@dataclass(frozen=True)
+class LatencyConfig:
+    """Latency settings of one node process (applied once at start)."""
+
+    rt_priority: int = setting(
+        0, "SCHED_FIFO priority of the node's process for live runs, 0 = normal scheduling "
+        "(Linux; needs root or CAP_SYS_NICE) [-]", ge=0, le=99, read_only=True)
+    gc_freeze: bool = setting(
+        False, "gc.freeze() once started: later garbage collections scan only what the loop "
+        "allocates [-]", read_only=True)
+    gc_threshold: int = setting(
+        0, "young-generation threshold of the garbage collector, 0 = Python's default (700) "
+        "[allocations]", ge=0, le=10_000_000, read_only=True)
+
+
+def apply(config: LatencyConfig) -> list[str]:
+    """Apply ``config`` to this process; one line per setting that was asked for."""
+    out = []
+    if config.rt_priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(config.rt_priority))
+            out.append(f"latency.rt_priority: SCHED_FIFO at priority {config.rt_priority}")
+        except (PermissionError, OSError, AttributeError) as exc:
+            out.append(f"latency.rt_priority: SCHED_FIFO refused by the system ({exc}); "
+                       "running with the normal policy")
+    if config.gc_threshold > 0:
+        _, second, third = gc.get_threshold()
+        gc.set_threshold(config.gc_threshold, second, third)
+        out.append(f"latency.gc_threshold: {config.gc_threshold}")
+    if config.gc_freeze:
+        gc.collect()
+        gc.freeze()
+        out.append(f"latency.gc_freeze: {gc.get_freeze_count()} objects frozen")
+    return out
