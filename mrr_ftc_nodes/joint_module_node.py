@@ -114,9 +114,11 @@ class JointModuleNode(Node):
         self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat, clock=steady)
         self.create_timer(protocol.LIVELINESS_ASSERT_S, self._cmd_pub.assert_liveliness,
                           clock=steady)
-        # every control period, from the per-step wait set (not the executor's housekeeping)
-        self.create_timer(self.core.control_period, self._check_stale, clock=steady,
-                          callback_group=self.lean_group)
+        # one control period after the last sample (reset by each), from the per-step wait
+        # set; cancelled while no samples are expected (before the first, once stale)
+        self._stale_timer = self.create_timer(self.core.control_period, self._check_stale,
+                                              clock=steady, callback_group=self.lean_group,
+                                              autostart=False)
         if self._state_file:
             self.create_timer(node.state_period, self._save_state, clock=steady)
         self._publish_fault(force=True)
@@ -202,6 +204,7 @@ class JointModuleNode(Node):
         sec, nanosec = enc.sec, enc.nanosec
         t = ns_to_time(sec * NS_PER_S + nanosec)     # as protocol.from_stamp reads it
         self._last_sample_wall = time.monotonic()
+        self._stale_timer.reset()
         if self.core.stale:
             t_new = t
             if self.core.last_time is not None and t_new <= self.core.last_time:
@@ -254,6 +257,7 @@ class JointModuleNode(Node):
     def _check_stale(self) -> None:
         """Safe state when measurements stop: zero command, diagnostics STALE."""
         if self._last_sample_wall is None or self.core.stale:
+            self._stale_timer.cancel()
             return
         timeout = self.core.config.input.timeout
         if time.monotonic() - self._last_sample_wall > timeout:
