@@ -183,11 +183,11 @@ def cmd_demo(args) -> int:
     plan = demo.DemoPlan(scenario=resolve_config("paper_sec5").resolve(),
                          thresholds_file=resolve_config(thresholds[args.rate]).resolve(),
                          control_rate=args.rate, kill_at=args.kill_at,
-                         restart_at=args.restart_at, policy=args.policy)
+                         restart_at=args.restart_at, policy=args.policy, mode=args.mode)
     result = demo.run_demo(plan, Path(args.out))
     m = result.metrics
     print(f"\n{m['scenario']}: {m['duration_s']:g} s at {m['control_rate_hz']:g} Hz simulated in "
-          f"lockstep with one process per module in {m['wall_time_s']:.0f} s; "
+          f"{plan.mode} with one process per module in {m['wall_time_s']:.0f} s; "
           f"{plan.kill_module} killed at "
           f"{plan.kill_at:g} s, restarted at {plan.restart_at:g} s")
     print_summary(m, [n for n in m if isinstance(m[n], dict) and "false_alarms" in m[n]])
@@ -281,8 +281,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kill-at", type=float, default=25.0, help="SIGKILL m3 at (sim s)")
     p.add_argument("--restart-at", type=float, default=30.0, help="restart m3 at (sim s)")
     p.add_argument("--policy", choices=POLICIES, default="brake")
-    p.add_argument("--rate", type=float, choices=(500.0, 1000.0), default=500.0,
-                   help="control rate in Hz (default 500; 1000 takes 3-4.5 min here)")
+    p.add_argument("--rate", type=float, choices=(500.0, 1000.0), default=1000.0,
+                   help="control rate in Hz (the paper's 1000, or 500)")
+    p.add_argument("--mode", choices=MODES, default="lockstep",
+                   help="lockstep: every step waits for every live module; realtime: the "
+                        "bridge steps on the wall clock (a live run)")
     p.add_argument("--offline", action="store_true", help="the same scenario without ROS")
     p.set_defaults(func=cmd_demo)
 

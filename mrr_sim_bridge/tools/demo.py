@@ -1,9 +1,8 @@
 """The demo (``mrr demo``, ``make demo``): the Section V set-up as separate ROS processes.
 
-It runs at 500 Hz control (the Section V targets are stated for 1 kHz and 500 Hz, with
-thresholds calibrated for each): lockstep with four Python processes on this 2-core machine
-reaches about 230-400 steps/s, so the 60 s run takes about 2 min at 500 Hz and 3-4.5 min at
-1 kHz (``--rate 1000``).
+It runs at the paper's 1 kHz control (``--rate 500`` for the 500 Hz thresholds), in lockstep
+by default (every step waits for every live module) or live (``--mode realtime``: the bridge
+steps on the wall clock and applies the latest commands).
 
 One sim_bridge process (lockstep) and one joint_module process per module. Faults at 7 s and
 15 s come from the scenario's events. At 25 s of simulated time the ``m3`` process is killed
@@ -48,7 +47,8 @@ class DemoPlan:
 
     scenario: Path                    # the Section V scenario file
     thresholds_file: Path             # calibrated for control_rate
-    control_rate: float = 500.0
+    control_rate: float = 1000.0
+    mode: str = "lockstep"
     kill_module: str = "m3"
     kill_at: float = 25.0
     restart_at: float = 30.0
@@ -81,10 +81,13 @@ def module_command(name: str, params_file: Path, state_dir: Path) -> list[str]:
             "-p", f"event_log:={state_dir / 'fault_events.jsonl'}"]
 
 
-def bridge_command(scenario: Path, policy: str) -> list[str]:
+CLOCK_PERIOD_S = 0.01    # /clock only times the demo's kill and restart and the log stamps
+
+
+def bridge_command(scenario: Path, policy: str, mode: str = "lockstep") -> list[str]:
     return [sys.executable, "-m", "mrr_sim_bridge.bridge_node", "--ros-args",
-            "-p", f"scenario:={scenario}", "-p", "mode:=lockstep",
-            "-p", f"detach_policy:={policy}"]
+            "-p", f"scenario:={scenario}", "-p", f"mode:={mode}",
+            "-p", f"detach_policy:={policy}", "-p", f"clock_period:={CLOCK_PERIOD_S}"]
 
 
 class DemoMonitor(Node):
@@ -187,7 +190,7 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
             if time.monotonic() - wall0 > 60.0:
                 raise TimeoutError("the module processes did not come up within 60 s; see "
                                    f"{logs}")
-        start("sim_bridge", bridge_command(scen_file, plan.policy))
+        start("sim_bridge", bridge_command(scen_file, plan.policy, plan.mode))
         end = scen.duration - scen.control_period
         while monitor.recorder.last_time() < end - 1e-9:
             executor.spin_once(timeout_sec=0.05)
@@ -216,7 +219,7 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
             rec, onsets=onsets, thresholds=thresholds, duration=scen.duration,
             control_rate=scen.control_rate, wall_time=wall,
             armed_after=runner.armed_after_of(scen),
-            extra={"scenario": scen.name, "mode": "ros_lockstep_processes",
+            extra={"scenario": scen.name, "mode": f"ros_{plan.mode}_processes",
                    "killed": {"module": plan.kill_module, "at_s": plan.kill_at,
                               "restarted_at_s": plan.restart_at, "policy": plan.policy},
                    "samples_per_module": monitor.recorder.counts})

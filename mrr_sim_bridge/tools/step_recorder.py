@@ -15,7 +15,8 @@ from collections.abc import Sequence
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from mrr_ftc_nodes import protocol
+from mrr_ftc_nodes import cdr, protocol
+from mrr_ftc_nodes.core.timebase import NS_PER_S
 from mrr_sim_bridge.report import CHANNELS, Recorder
 from mrr_sim_bridge.scenario import Scenario
 
@@ -27,18 +28,28 @@ class StepRecorder:
         self.modules = tuple(modules)
         self.rows: dict[int, dict[str, tuple]] = {}
         self.counts = dict.fromkeys(self.modules, 0)
+        layout = {name: cdr.JointStateDecoder(name, protocol.RESIDUAL_FIELDS,
+                                              len(protocol.RESIDUAL_FIELDS))
+                  for name in self.modules}
+        self.malformed = 0
         self._subs = [node.create_subscription(
             JointState, protocol.topic(name, protocol.RESIDUAL),
-            lambda msg, n=name: self._on_residual(n, msg), protocol.RECORD_QOS)
+            lambda data, n=name: self._on_residual(n, layout[n], data), protocol.RECORD_QOS,
+            raw=True)      # decoded here: a message object costs more than the step
             for name in self.modules]
 
     def matched(self) -> bool:
         """Every module's residual stream has a matched publisher (start stepping after)."""
         return all(sub.get_publisher_count() > 0 for sub in self._subs)
 
-    def _on_residual(self, module: str, msg: JointState) -> None:
-        v = protocol.residual_values(msg)
-        key = protocol.stamp_key(msg.header.stamp)
+    def _on_residual(self, module: str, layout: cdr.JointStateDecoder, data: bytes) -> None:
+        try:
+            msg = layout.decode(data)
+        except cdr.CdrError:
+            self.malformed += 1
+            return
+        v = dict(zip(msg.names, msg.position, strict=False))
+        key = msg.sec * NS_PER_S + msg.nanosec
         self.rows.setdefault(key, {})[module] = (
             v["q"], v["q_d"], v["residual"], v["fault"], v["tau_c"], v["tau_s"], math.nan,
             v["k_hat"])
