@@ -23,7 +23,10 @@ import rclpy
 import yaml
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from stock_probe import stock_steps_per_s
 
+from mrr_ftc_nodes.core import latency
+from mrr_ftc_nodes.core.latency import LatencyConfig
 from mrr_ftc_nodes.lean_loop import LeanLoop
 from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import scenario as scenario_mod
@@ -112,12 +115,18 @@ def main():
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 90))
     configure_dds()
-    print(f"lockstep, 1 kHz control, {args.seconds:g} s simulated, one process per module:")
-    print(f"  {'modules':>7} {'steps/s':>8} {'missed':>7}")
+    for line in latency.apply(LatencyConfig()):     # the bridge's main() does the same
+        print(line)
+    print(f"lockstep, 1 kHz control, {args.seconds:g} s simulated, one process per module; "
+          "reference: the stock-rclpy probe with the same traffic (bench/stock_probe.py):")
+    print(f"  {'modules':>7} {'steps/s':>8} {'missed':>7} {'stock probe':>12} {'ratio':>6}")
     for n in args.sizes:
         summary, _ = run_bridge(chain_raw(n, args.seconds, 1000.0))
         missed = sum(c["missed"] for c in summary["counters"].values())
-        print(f"  {n:7d} {summary['steps_per_s']:8.0f} {missed:7d}", flush=True)
+        stock = stock_steps_per_s(n, seconds=5.0)
+        ours = summary["steps_per_s"]
+        print(f"  {n:7d} {ours:8.0f} {missed:7d} {stock:12.0f} {ours / stock:6.2f}",
+              flush=True)
     print("realtime mode, 3 module processes, late or missing commands:")
     for rate in (1000.0, 500.0):
         summary, _ = run_bridge(chain_raw(3, args.seconds, rate), mode="realtime")

@@ -35,7 +35,7 @@ def run(name: str, build: Callable[[], Node], args: list[str] | None = None, *,
     try:
         node = build()
         for line in latency.apply(getattr(node, "latency", None) or latency.LatencyConfig()):
-            node.get_logger().info(line)
+            (node.get_logger().warn if "refused" in line else node.get_logger().info)(line)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         finished = (lambda: False) if done is None else (lambda: done(node))

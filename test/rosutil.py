@@ -14,6 +14,27 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from mrr_ftc_nodes.core.latency import LatencyConfig, set_fifo
+
+
+@contextlib.contextmanager
+def as_node_main(priority: int = LatencyConfig().rt_priority):
+    """This test process scheduled as a node's main() schedules its process (SCHED_FIFO for
+    every thread, where permitted), normal scheduling again afterwards: for tests that run
+    the bridge here next to module processes, which their main() schedules so."""
+    applied = True
+    try:
+        set_fifo(priority)
+    except PermissionError:
+        applied = False
+    try:
+        yield applied
+    finally:
+        if applied:
+            for tid in os.listdir("/proc/self/task"):
+                with contextlib.suppress(ProcessLookupError):
+                    os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+
 
 @contextlib.contextmanager
 def ros_context(args: list[str] | None = None):

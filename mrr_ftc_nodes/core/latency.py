@@ -1,16 +1,20 @@
 """Process settings for a live (realtime) run: scheduling priority and the garbage collector.
 
-Both nodes declare :class:`LatencyConfig` as their ``latency.*`` parameters and apply it once
-at start (:func:`apply`), before their loop runs. Nothing is changed by default.
+Both nodes declare :class:`LatencyConfig` as their ``latency.*`` parameters and their
+``main()`` applies it once at start (:func:`apply`), before the loop runs; a node built
+in-process (tests, composition) changes nothing of its host process.
 
-* ``rt_priority`` > 0: ``SCHED_FIFO`` at that priority (Linux; needs root or
-  ``CAP_SYS_NICE``/``RLIMIT_RTPRIO``). A node woken by its samples then runs before the
-  ordinary processes of the machine instead of waiting for its time slice. Every node of
-  the stack only ever blocks in its wait set, so it cannot starve the others; the kernel's
-  RT throttling (``sched_rt_runtime_us``) bounds it anyway. Refused by the OS: reported,
-  the node runs on with the normal policy.
-* ``gc_freeze``: ``gc.freeze()`` after start-up moves every object allocated so far to a
-  permanent generation, so later collections scan only what the loop allocates (the ROS
+* ``rt_priority`` > 0 (default 50, as ros2_control's control node uses): ``SCHED_FIFO`` at
+  that priority for every thread of the process, the DDS transport's receive threads
+  included (Linux; needs root or ``CAP_SYS_NICE``/``RLIMIT_RTPRIO``). A node woken by its
+  samples then runs before the ordinary processes of the machine instead of waiting for a
+  time slice: on a loaded machine a module starved by the scheduler past its 200 ms
+  liveliness lease was reported lost and its joint braked. Every node of the stack only
+  blocks in its wait set between steps, so it cannot starve the others; the kernel's RT
+  throttling (``sched_rt_runtime_us``) bounds it anyway. Refused by the OS: reported (a
+  warning), the node runs on with the normal policy.
+* ``gc_freeze`` (default on): ``gc.freeze()`` after start-up moves every object allocated
+  so far to a permanent generation, so later collections scan only what the loop allocates (the ROS
   type support and the node itself are large); with ``gc_threshold`` the young-generation
   threshold (700 by default) is raised so that collections are rarer.
 
@@ -30,14 +34,31 @@ class LatencyConfig:
     """Latency settings of one node process (applied once at start)."""
 
     rt_priority: int = setting(
-        0, "SCHED_FIFO priority of the node's process for live runs, 0 = normal scheduling "
-        "(Linux; needs root or CAP_SYS_NICE) [-]", ge=0, le=99, read_only=True)
+        50, "SCHED_FIFO priority of every thread of the node's process, 0 = normal "
+        "scheduling (Linux; needs root or CAP_SYS_NICE, else a warning) [-]", ge=0, le=99,
+        read_only=True)
     gc_freeze: bool = setting(
-        False, "gc.freeze() once started: later garbage collections scan only what the loop "
+        True, "gc.freeze() once started: later garbage collections scan only what the loop "
         "allocates [-]", read_only=True)
     gc_threshold: int = setting(
         0, "young-generation threshold of the garbage collector, 0 = Python's default (700) "
         "[allocations]", ge=0, le=10_000_000, read_only=True)
+
+
+def set_fifo(priority: int) -> int:
+    """SCHED_FIFO at ``priority`` for every thread of this process (threads started later
+    inherit it); the number of threads set."""
+    param = os.sched_param(priority)
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+        except ProcessLookupError:
+            continue          # the thread ended meanwhile
+    return len(tids)
 
 
 def apply(config: LatencyConfig) -> list[str]:
@@ -45,8 +66,9 @@ def apply(config: LatencyConfig) -> list[str]:
     out = []
     if config.rt_priority > 0:
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(config.rt_priority))
-            out.append(f"latency.rt_priority: SCHED_FIFO at priority {config.rt_priority}")
+            threads = set_fifo(config.rt_priority)
+            out.append(f"latency.rt_priority: SCHED_FIFO at priority {config.rt_priority} "
+                       f"({threads} threads)")
         except (PermissionError, OSError, AttributeError) as exc:
             out.append(f"latency.rt_priority: SCHED_FIFO refused by the system ({exc}); "
                        "running with the normal policy")

@@ -9,16 +9,16 @@ from mrr_ftc_nodes.core.latency import LatencyConfig, apply
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_nothing_is_changed_by_default():
+def test_nothing_is_changed_when_nothing_is_asked_for():
     before = gc.get_threshold(), gc.get_freeze_count()
-    assert apply(LatencyConfig()) == []
+    assert apply(LatencyConfig(rt_priority=0, gc_freeze=False)) == []
     assert (gc.get_threshold(), gc.get_freeze_count()) == before
 
 
 def test_gc_settings_are_applied_and_reported():
     before = gc.get_threshold()
     try:
-        lines = apply(LatencyConfig(gc_freeze=True, gc_threshold=50_000))
+        lines = apply(LatencyConfig(rt_priority=0, gc_freeze=True, gc_threshold=50_000))
         assert gc.get_threshold()[0] == 50_000 and gc.get_freeze_count() > 0
         assert lines[0] == "latency.gc_threshold: 50000"
         assert lines[1].startswith("latency.gc_freeze: ") and "objects frozen" in lines[1]
@@ -29,11 +29,13 @@ def test_gc_settings_are_applied_and_reported():
 
 def test_rt_priority_is_applied_or_its_refusal_reported():
     code = ("import os; from mrr_ftc_nodes.core.latency import LatencyConfig, apply; "
-            "print(apply(LatencyConfig(rt_priority=5))[0]); "
-            "print(os.sched_getscheduler(0) == os.SCHED_FIFO)")
+            "import threading, time; threading.Thread(target=time.sleep, args=(2,)).start(); "
+            "print(apply(LatencyConfig(rt_priority=5, gc_freeze=False))[0]); "
+            "print(all(os.sched_getscheduler(int(t)) == os.SCHED_FIFO "
+            "for t in os.listdir('/proc/self/task')))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, check=True).stdout.splitlines()
     if out[1] == "True":
-        assert out[0] == "latency.rt_priority: SCHED_FIFO at priority 5"
+        assert out[0] == "latency.rt_priority: SCHED_FIFO at priority 5 (2 threads)"
     else:
         assert "SCHED_FIFO refused by the system" in out[0]

@@ -1,0 +1,125 @@
+"""The reference of bench_lockstep: the same per-step traffic with stock rclpy and no control.
+
+One "bridge" (in the calling process) and N trivial "module" processes (this file run as a
+script) exchange, per step and module, a ``sensor_msgs/JointState`` encoder and a
+``geometry_msgs/WrenchStamped`` torque out and a ``JointState`` command back, reliable QoS,
+message objects, ``SingleThreadedExecutor.spin_once``: what an rclpy node does without the
+lean loop and the CDR codec. Its steps/s are what the project's lockstep is compared with,
+measured in the same run. Scheduled like the project's nodes (SCHED_FIFO where permitted),
+so the ratio is the data path's alone.
+
+    python bench/stock_probe.py MODULE      (a probe module; started by stock_steps_per_s)
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from mrr_ftc_nodes.core.latency import LatencyConfig, set_fifo
+
+QOS = QoSProfile(depth=64, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def run_module(name: str) -> None:
+    """A probe module: answers each (encoder, torque) pair with a command of the same stamp."""
+    with contextlib.suppress(PermissionError):
+        set_fifo(LatencyConfig().rt_priority)
+    rclpy.init()
+    node = Node(f"probe_{name}")
+    pub = node.create_publisher(JointState, f"/probe/{name}/command", QOS)
+    pending: dict[tuple[int, int], int] = {}
+
+    def on_sample(stamp) -> None:
+        key = (stamp.sec, stamp.nanosec)
+        pending[key] = pending.get(key, 0) + 1
+        if pending[key] == 2:
+            del pending[key]
+            cmd = JointState(name=[name], effort=[0.0])
+            cmd.header.stamp = stamp
+            pub.publish(cmd)
+
+    node.create_subscription(JointState, f"/probe/{name}/encoder",
+                             lambda m: on_sample(m.header.stamp), QOS)
+    node.create_subscription(WrenchStamped, f"/probe/{name}/torque",
+                             lambda m: on_sample(m.header.stamp), QOS)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def stock_steps_per_s(n: int, seconds: float = 5.0) -> float:
+    """Lockstep steps/s of the stock probe with ``n`` module processes (wall ``seconds``)."""
+    procs = [subprocess.Popen([sys.executable, __file__, f"m{i + 1}"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for i in range(n)]
+    rclpy.init()
+    node = Node("probe_bridge")
+    names = [f"m{i + 1}" for i in range(n)]
+    enc = {m: node.create_publisher(JointState, f"/probe/{m}/encoder", QOS) for m in names}
+    tq = {m: node.create_publisher(WrenchStamped, f"/probe/{m}/torque", QOS) for m in names}
+    answered: set[str] = set()
+    key = [0]
+
+    def on_command(msg: JointState) -> None:
+        if msg.header.stamp.nanosec == key[0] % 1_000_000_000:
+            answered.add(msg.name[0])
+
+    for m in names:
+        node.create_subscription(JointState, f"/probe/{m}/command", on_command, QOS)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 60.0
+        while any(p.get_subscription_count() == 0 for p in (*enc.values(), *tq.values())) \
+                or any(s.get_publisher_count() == 0 for s in node.subscriptions):
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise TimeoutError("probe modules did not come up")
+        steps, t0 = 0, time.monotonic()
+        while time.monotonic() - t0 < seconds:
+            key[0] = (steps + 1) * 1_000_000
+            answered.clear()
+            for m in names:
+                e = JointState(name=[m], position=[0.0], velocity=[0.0])
+                e.header.stamp.sec, e.header.stamp.nanosec = divmod(key[0], 1_000_000_000)
+                w = WrenchStamped()
+                w.header.stamp = e.header.stamp
+                enc[m].publish(e)
+                tq[m].publish(w)
+            wait_until = time.monotonic() + 1.0
+            while len(answered) < n and time.monotonic() < wait_until:
+                executor.spin_once(timeout_sec=0.1)
+            steps += 1
+        return steps / (time.monotonic() - t0)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    run_module(sys.argv[1])
