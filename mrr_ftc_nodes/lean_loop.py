@@ -38,7 +38,11 @@ from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
 
 HOUSEKEEPING_S = 0.01      # how often the executor serves the non-per-step entities [s]
-HOUSEKEEPING_SPINS = 3     # spin_once(0) calls per housekeeping (one callback each)
+# spin_once(0) calls per housekeeping, one callback each. The executor keeps the ready
+# callbacks of one wait and hands out the next at the next call without waiting again, so
+# one call per housekeeping drains them all within a few; a call that waits anew builds a
+# wait set over every entity, which is what costs (a late sample in realtime mode).
+HOUSEKEEPING_SPINS = 1
 
 
 class LeanGroup(ReentrantCallbackGroup):
@@ -105,10 +109,8 @@ class LeanLoop:
                     wait_set.add_guard_condition(guard.handle)
                 wait_set.add_guard_condition(sigint.handle)
                 wait_set.wait(max(0, int((next_housekeeping - now) * 1e9)))
-                if subs:
-                    ready = ready_of("subscription")
-                    if ready:
-                        self._take(ready)
+                if subs and ready_of("subscription"):
+                    self._take()
                 if timers:
                     ready = ready_of("timer")
                     for tmr in timers:
@@ -124,12 +126,11 @@ class LeanLoop:
             self.group.served_by_executor = True
             sigint.destroy()
 
-    def _take(self, ready) -> None:
+    def _take(self) -> None:
+        """Drain every subscription, not only those the wait saw ready: a step's messages
+        arrive in a burst, and those that came meanwhile are taken without another wait."""
         for sub, handler in self._subs:
-            handle = sub.handle
-            if handle.pointer not in ready:
-                continue
-            take, msg_type = handle.take_message, sub.msg_type
+            take, msg_type = sub.handle.take_message, sub.msg_type
             while True:
                 msg = take(msg_type, True)
                 if msg is None:

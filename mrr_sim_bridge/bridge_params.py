@@ -68,8 +68,8 @@ class BridgeConfig:
                                     "second [-]", ge=0.01, le=100.0)
     exit_on_done: bool = _fixed(False, "main() returns after the summary instead of staying "
                                 "up with the stepping stopped [-]")
-    clock_period: float = _fixed(0.0, "publish /clock at the first step at least this much "
-                                 "simulated time after the previous one; 0 = every step. "
+    clock_period: float = _fixed(0.01, "publish /clock at the first step at least this "
+                                 "much simulated time after the previous one; 0 = every step. "
                                  "/clock only drives the nodes' ROS time (stamps of "
                                  "diagnostics), the control uses the sample stamps, and each "
                                  "/clock message costs every use_sim_time node a callback [s]",
