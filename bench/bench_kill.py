@@ -154,6 +154,31 @@ def shm_peer_ports() -> int:
     return peers
 
 
+# ---------------------------------------------------------------------- CPU starvation
+def _schedstat(path: str) -> tuple[int, int]:
+    """(ns on a CPU, ns runnable but waiting for one) of a thread."""
+    try:
+        with open(path) as f:
+            run, wait, _ = f.read().split()
+        return int(run), int(wait)
+    except (OSError, ValueError):
+        return 0, 0
+
+
+def sched_sample(pid: int) -> tuple[int, int, int, int]:
+    """(run, wait) of the main thread and (run, wait) summed over all threads [ns]."""
+    main = _schedstat(f"/proc/{pid}/task/{pid}/schedstat")
+    run = wait = 0
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        tids = []
+    for tid in tids:
+        r, w = _schedstat(f"/proc/{pid}/task/{tid}/schedstat")
+        run, wait = run + r, wait + w
+    return main[0], main[1], run, wait
+
+
 # ---------------------------------------------------------------------- records
 @dataclass
 class Kill:
@@ -186,6 +211,11 @@ class FalseLoss:
     after_attach_s: float | None        # since the last re-attachment of a killed module
     during: str                         # what the bench was doing
     silence_s: float | None             # bridge's notice_latency_s
+    # CPU over the 200 ms before the notice (the lease), from /proc/<pid>/task/*/schedstat,
+    # per process ('bridge' = this one): ms on a CPU and ms runnable but waiting for one,
+    # of the main thread (rclpy: where a module asserts its liveliness) and of all threads
+    cpu_ms: dict = field(default_factory=dict)
+    bench_loop_gap_ms: float | None = None   # longest pause of this process's spin loop
 
 
 @dataclass
@@ -220,6 +250,9 @@ class Bench:
         self._counts: dict[str, int] = {}
         self._next_count_poll = 0.0
         self._pending_unmatch: dict[str, list[Kill]] = {m: [] for m in scen.names}
+        self._sched: list[tuple[float, dict]] = []      # (time, {name: sched_sample})
+        self._next_sched = 0.0
+        self._loop: list[float] = []                     # spin loop timestamps, last 2 s
         for m in scen.names:
             self.start(m)
         rclpy.init()
@@ -269,8 +302,42 @@ class Bench:
                 return False
             self.ex.spin_once(timeout_sec=0.005)
 
+    def sample_cpu(self, now: float) -> None:
+        self._loop.append(now)
+        if len(self._loop) > 4000:
+            del self._loop[:2000]
+        if now < self._next_sched:
+            return
+        self._next_sched = now + 0.04
+        sample = {m: sched_sample(p.pid) for m, p in self.procs.items() if p.poll() is None}
+        sample["bridge"] = sched_sample(os.getpid())
+        self._sched.append((now, sample))
+        while self._sched and now - self._sched[0][0] > 2.0:
+            self._sched.pop(0)
+
+    def cpu_before(self, t_end: float, window: float = 0.2) -> tuple[dict, float | None]:
+        """CPU figures per process over [t_end - window, t_end] and the longest loop gap."""
+        if not self._sched:
+            return {}, None
+        t0 = t_end - window
+        first = min(self._sched, key=lambda e: abs(e[0] - t0))
+        last = min(self._sched, key=lambda e: abs(e[0] - t_end))
+        out = {}
+        for name, b in last[1].items():
+            a = first[1].get(name)
+            if a is None or last[0] <= first[0]:
+                continue
+            d = [(y - x) / 1e6 for x, y in zip(a, b, strict=True)]
+            out[name] = {"window_ms": round(1e3 * (last[0] - first[0])),
+                         "main_run": round(d[0]), "main_wait": round(d[1]),
+                         "all_run": round(d[2]), "all_wait": round(d[3])}
+        loop = [t for t in self._loop if t0 - 0.05 <= t <= t_end + 0.01]
+        gap = max((b - a for a, b in zip(loop, loop[1:], strict=False)), default=None)
+        return out, None if gap is None else 1e3 * gap
+
     def watch(self) -> None:
         """Classify new reconfigurations; poll the encoder readers' match counts."""
+        self.sample_cpu(time.monotonic())
         recs = self.core.reconfigurations
         while self._seen < len(recs):
             rec = recs[self._seen]
@@ -289,6 +356,7 @@ class Bench:
             since = rec.wall - attached[-1] if attached else None
             fl = FalseLoss(rec.module, "restarting" if restarting else "neighbour",
                            rec.wall_time, after, since, self.activity, rec.notice_latency_s)
+            fl.cpu_ms, fl.bench_loop_gap_ms = self.cpu_before(rec.wall)
             self.run.false_losses.append(fl)
             print(f"    HEALTHY {rec.module} reported lost ({fl.kind}; {self.activity}; "
                   + (f"{1e3 * after:.0f} ms after the last SIGKILL; " if after is not None
@@ -298,6 +366,7 @@ class Bench:
                   + (f"{1e3 * rec.notice_latency_s:.0f} ms after its last command)"
                      if rec.notice_latency_s is not None else "never answered)"),
                   flush=True)
+            print(f"      {cpu_text(fl)}", flush=True)
         now = time.monotonic()
         if now >= self._next_count_poll:
             self._next_count_poll = now + 0.02
@@ -376,6 +445,20 @@ class Bench:
         print(f"  kill {i + 1:3d}: {module} {notice}, {back} "
               f"(step {self.core.k}; healthy losses so far: {neighbours} neighbours, "
               f"{len(self.run.false_losses) - neighbours} restarting)", flush=True)
+
+
+def cpu_text(fl: FalseLoss) -> str:
+    """The lost module's and the bridge's CPU over the lease before the notice."""
+    parts = []
+    for name in (fl.module, "bridge"):
+        c = fl.cpu_ms.get(name)
+        if c:
+            parts.append(f"{name} main thread {c['main_run']} ms on CPU / {c['main_wait']} ms "
+                         f"waiting for one, all threads {c['all_run']} / {c['all_wait']} ms")
+    gap = ("" if fl.bench_loop_gap_ms is None
+           else f"; bridge loop paused up to {fl.bench_loop_gap_ms:.0f} ms")
+    window = next(iter(fl.cpu_ms.values()), {}).get("window_ms", 0)
+    return f"over the {window} ms before the notice: " + "; ".join(parts) + gap
 
 
 def _stats(values, scale=1.0, fmt="{:.0f}"):
@@ -480,7 +563,7 @@ def main() -> int:
                   else f", {1e3 * fl.silence_s:.0f} ms after its last command")
         print(f"  {fl.kind} {fl.module} at "
               f"{time.strftime('%H:%M:%S', time.localtime(fl.wall_time))} during "
-              f"{fl.during}{after}{since}{silent}")
+              f"{fl.during}{after}{since}{silent}\n    {cpu_text(fl)}")
     late = sum(1 for k in kills if k.notice_s is not None and k.notice_s > NOTICE_GOAL_S)
     print(f"SIGKILL -> bridge notice [ms]: {_stats([k.notice_s for k in kills], 1e3)}; "
           f"{late} above {1e3 * NOTICE_GOAL_S:.0f} ms")
