@@ -65,6 +65,11 @@ from mrr_sim_bridge.bridge_node import BridgeNode
 ROOT = Path(__file__).resolve().parents[1]
 TRANSPORTS = {"default": None, "udp": "UDPv4", "shm": "SHM"}
 NOTICE_GOAL_S = 0.25
+# A healthy loss counts as explained by CPU starvation when, over the lease before the
+# notice, the lost module's main thread (which asserts its liveliness) or the bridge
+# process's threads (which receive the assertions) were runnable but waiting for a CPU at
+# least this long in total: the lease is 200 ms and the module asserts every 50 ms.
+STARVED_MS = 100
 CLI_COMMANDS = (("node", "list", "--wait", "0.5"),
                 ("topic", "list", "--wait", "0.5"),
                 ("topic", "echo", "/mrr/m1/fault", "--count", "1"))
@@ -217,6 +222,12 @@ class FalseLoss:
     cpu_ms: dict = field(default_factory=dict)
     bench_loop_gap_ms: float | None = None   # longest pause of this process's spin loop
 
+    @property
+    def starved(self) -> bool:
+        lost, bridge = self.cpu_ms.get(self.module, {}), self.cpu_ms.get("bridge", {})
+        return (lost.get("main_wait", 0) >= STARVED_MS
+                or bridge.get("all_wait", 0) >= STARVED_MS)
+
 
 @dataclass
 class Run:
@@ -225,6 +236,34 @@ class Run:
     cli_runs: int = 0
     not_noticed: int = 0
     not_reattached: int = 0
+
+
+# ---------------------------------------------------------------------- the domain
+class ForeignDomain(RuntimeError):
+    """Another engineer's (or test's) ROS nodes on this ROS_DOMAIN_ID: figures worthless."""
+
+
+def foreign_nodes(node, modules) -> list[str]:
+    """Nodes on the domain that are neither ours nor this bench's CLI processes."""
+    ours = {("sim_bridge", protocol.NAMESPACE_ROOT), (node.get_name(), node.get_namespace())}
+    ours |= {("joint_module", protocol.namespace(m)) for m in modules}
+    return [f"{ns.rstrip('/')}/{name}" for name, ns in node.get_node_names_and_namespaces()
+            if (name, ns) not in ours and not name.startswith("mrr_cli_")]
+
+
+def domain_in_use(wait_s: float = 1.5) -> list[str]:
+    """ROS nodes already on this domain (discovery given ``wait_s``)."""
+    rclpy.init()
+    try:
+        probe = rclpy.create_node("bench_kill_probe")
+        end = time.monotonic() + wait_s
+        while time.monotonic() < end:
+            rclpy.spin_once(probe, timeout_sec=0.05)
+        found = foreign_nodes(probe, ())
+        probe.destroy_node()
+        return found
+    finally:
+        rclpy.try_shutdown()
 
 
 # ---------------------------------------------------------------------- the bench
@@ -249,6 +288,7 @@ class Bench:
         self._seen = 0
         self._counts: dict[str, int] = {}
         self._next_count_poll = 0.0
+        self._next_foreign_poll = 0.0
         self._pending_unmatch: dict[str, list[Kill]] = {m: [] for m in scen.names}
         self._sched: list[tuple[float, dict]] = []      # (time, {name: sched_sample})
         self._next_sched = 0.0
@@ -377,6 +417,13 @@ class Bench:
                 for _ in range(max(0, before - n)):     # a reader gone: the oldest dead one
                     if self._pending_unmatch[m]:
                         self._pending_unmatch[m].pop(0).t_unmatched = now
+        if now >= self._next_foreign_poll:
+            self._next_foreign_poll = now + 0.5
+            foreign = foreign_nodes(self.bridge, self.scen.names)
+            foreign += [protocol.topic(m, protocol.ENCODER) for m in self.scen.names
+                        if self.bridge.count_publishers(protocol.topic(m, protocol.ENCODER)) > 1]
+            if foreign:
+                raise ForeignDomain(", ".join(foreign))
 
     def _open_kill(self, module: str, wall: float) -> Kill | None:
         for k in reversed(self.run.kills):
@@ -458,7 +505,8 @@ def cpu_text(fl: FalseLoss) -> str:
     gap = ("" if fl.bench_loop_gap_ms is None
            else f"; bridge loop paused up to {fl.bench_loop_gap_ms:.0f} ms")
     window = next(iter(fl.cpu_ms.values()), {}).get("window_ms", 0)
-    return f"over the {window} ms before the notice: " + "; ".join(parts) + gap
+    verdict = "STARVED" if fl.starved else "not starved"
+    return (f"{verdict}: over the {window} ms before the notice: " + "; ".join(parts) + gap)
 
 
 def _stats(values, scale=1.0, fmt="{:.0f}"):
@@ -513,6 +561,11 @@ def main() -> int:
           f"{', cli starts' if args.cli_starts else ''}; load average "
           f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}", flush=True)
 
+    busy = domain_in_use()
+    if busy:
+        print(f"ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']} is in use ({', '.join(busy[:5])}): "
+              "pick another one", flush=True)
+        return 3
     t_begin = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="bench_kill_") as tmp:
         bench = Bench(args, Path(tmp))
@@ -540,9 +593,15 @@ def main() -> int:
             wall = time.monotonic() - w1
             overall = (core.k - k1) / wall if wall > 0 else 0.0
             summary = core.summary()
+        except ForeignDomain as exc:
+            print(f"ABORTED: other ROS nodes joined domain {os.environ['ROS_DOMAIN_ID']} "
+                  f"({exc}); the figures would be worthless", flush=True)
+            summary = None
         finally:
             bench.close()
         left, removed = (0, 0) if args.keep_shm else remove_zombies(bench.owned)
+    if summary is None:
+        return 3
 
     run = bench.run
     kills = run.kills
@@ -552,8 +611,10 @@ def main() -> int:
           f"{run.not_noticed}; not re-attached {run.not_reattached}"
           + (f"; cli processes started {run.cli_runs}" if args.cli_starts else ""))
     neighbours = [f for f in run.false_losses if f.kind == "neighbour"]
-    print(f"HEALTHY neighbours reported lost: {len(neighbours)} (goal 0); restarted modules "
-          f"lost again before re-attachment: {len(run.false_losses) - len(neighbours)}")
+    print(f"HEALTHY neighbours reported lost: {len(neighbours)} (goal 0; "
+          f"{sum(not f.starved for f in neighbours)} of them not explained by CPU starvation); "
+          f"restarted modules lost again before re-attachment: "
+          f"{len(run.false_losses) - len(neighbours)}")
     for fl in run.false_losses:
         after = ("" if fl.after_kill_s is None
                  else f", {1e3 * fl.after_kill_s:.0f} ms after the last kill")
@@ -584,7 +645,7 @@ def main() -> int:
             "steps_per_s_undisturbed": undisturbed, "steps_per_s_kill_phase": overall,
             "missed": missed, "kills": [{**asdict(k), "notice_s": k.notice_s,
                                          "reattach_s": k.reattach_s} for k in kills],
-            "false_losses": [asdict(f) for f in run.false_losses],
+            "false_losses": [{**asdict(f), "starved": f.starved} for f in run.false_losses],
             "not_noticed": run.not_noticed, "not_reattached": run.not_reattached,
             "cli_runs": run.cli_runs, "reconfigurations": summary["reconfigurations"]},
             indent=1))
