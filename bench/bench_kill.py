@@ -244,11 +244,12 @@ class ForeignDomain(RuntimeError):
 
 
 def foreign_nodes(node, modules) -> list[str]:
-    """Nodes on the domain that are neither ours nor this bench's CLI processes."""
+    """Nodes on the domain that are neither ours nor this bench's CLI processes (a module
+    process shows a short-lived ``/joint_module_args`` node while it starts)."""
     ours = {("sim_bridge", protocol.NAMESPACE_ROOT), (node.get_name(), node.get_namespace())}
     ours |= {("joint_module", protocol.namespace(m)) for m in modules}
     return [f"{ns.rstrip('/')}/{name}" for name, ns in node.get_node_names_and_namespaces()
-            if (name, ns) not in ours and not name.startswith("mrr_cli_")]
+            if (name, ns) not in ours and not name.startswith(("mrr_cli_", "joint_module"))]
 
 
 def domain_in_use(wait_s: float = 1.5) -> list[str]:
@@ -351,6 +352,7 @@ class Bench:
         self._next_sched = now + 0.04
         sample = {m: sched_sample(p.pid) for m, p in self.procs.items() if p.poll() is None}
         sample["bridge"] = sched_sample(os.getpid())
+        sample["_lockstep"] = (self.core.k, tuple(sorted(self.core.awaiting)))
         self._sched.append((now, sample))
         while self._sched and now - self._sched[0][0] > 2.0:
             self._sched.pop(0)
@@ -365,12 +367,20 @@ class Bench:
         out = {}
         for name, b in last[1].items():
             a = first[1].get(name)
-            if a is None or last[0] <= first[0]:
+            if a is None or last[0] <= first[0] or name == "_lockstep":
                 continue
             d = [(y - x) / 1e6 for x, y in zip(a, b, strict=True)]
             out[name] = {"window_ms": round(1e3 * (last[0] - first[0])),
-                         "main_run": round(d[0]), "main_wait": round(d[1]),
-                         "all_run": round(d[2]), "all_wait": round(d[3])}
+                         "main_run": round(d[0], 1), "main_wait": round(d[1], 1),
+                         "all_run": round(d[2], 1), "all_wait": round(d[3], 1)}
+        inside = [e[1]["_lockstep"] for e in self._sched if first[0] <= e[0] <= last[0]]
+        if inside:
+            awaited: dict[str, int] = {}
+            for _, names in inside:
+                for n in names:
+                    awaited[n] = awaited.get(n, 0) + 1
+            out["_lockstep"] = {"steps": inside[-1][0] - inside[0][0], "samples": len(inside),
+                                "awaited": awaited}
         loop = [t for t in self._loop if t0 - 0.05 <= t <= t_end + 0.01]
         gap = max((b - a for a, b in zip(loop, loop[1:], strict=False)), default=None)
         return out, None if gap is None else 1e3 * gap
@@ -500,11 +510,16 @@ def cpu_text(fl: FalseLoss) -> str:
     for name in (fl.module, "bridge"):
         c = fl.cpu_ms.get(name)
         if c:
-            parts.append(f"{name} main thread {c['main_run']} ms on CPU / {c['main_wait']} ms "
-                         f"waiting for one, all threads {c['all_run']} / {c['all_wait']} ms")
+            parts.append(f"{name} main thread {c['main_run']:g} ms on CPU / {c['main_wait']:g} "
+                         f"ms waiting for one, all threads {c['all_run']:g} / "
+                         f"{c['all_wait']:g} ms")
     gap = ("" if fl.bench_loop_gap_ms is None
            else f"; bridge loop paused up to {fl.bench_loop_gap_ms:.0f} ms")
-    window = next(iter(fl.cpu_ms.values()), {}).get("window_ms", 0)
+    lock = fl.cpu_ms.get("_lockstep")
+    if lock:
+        waits = ", ".join(f"{m} {n}/{lock['samples']}" for m, n in sorted(lock["awaited"].items()))
+        gap += f"; lockstep {lock['steps']} steps, awaiting {waits or 'nobody'}"
+    window = fl.cpu_ms.get("bridge", {}).get("window_ms", 0)
     verdict = "STARVED" if fl.starved else "not starved"
     return (f"{verdict}: over the {window} ms before the notice: " + "; ".join(parts) + gap)
 
