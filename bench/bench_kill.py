@@ -294,6 +294,7 @@ class Bench:
         self._sched: list[tuple[float, dict]] = []      # (time, {name: sched_sample})
         self._next_sched = 0.0
         self._loop: list[float] = []                     # spin loop timestamps, last 2 s
+        self.loads: list[float] = []                     # 1-minute load average, sampled
         for m in scen.names:
             self.start(m)
         rclpy.init()
@@ -354,6 +355,7 @@ class Bench:
         sample["bridge"] = sched_sample(os.getpid())
         sample["_lockstep"] = (self.core.k, tuple(sorted(self.core.awaiting)))
         self._sched.append((now, sample))
+        self.loads.append(os.getloadavg()[0])
         while self._sched and now - self._sched[0][0] > 2.0:
             self._sched.pop(0)
 
@@ -553,6 +555,10 @@ def main() -> int:
     parser.add_argument("--wall-limit", type=float, default=900.0, help="stop after [s]")
     parser.add_argument("--keep-shm", action="store_true",
                         help="keep the killed processes' shared-memory files")
+    parser.add_argument("--max-load", type=float, default=0.0,
+                        help="first wait (up to --load-wait s) until the 1-minute load average "
+                        "is at most this (the machine is shared; 0: do not wait)")
+    parser.add_argument("--load-wait", type=float, default=600.0)
     parser.add_argument("--json", help="write the figures and every kill to this file")
     args = parser.parse_args()
     if args.modules < 2:
@@ -576,6 +582,10 @@ def main() -> int:
           f"{', cli starts' if args.cli_starts else ''}; load average "
           f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}", flush=True)
 
+    if args.max_load > 0.0:
+        end = time.monotonic() + args.load_wait
+        while os.getloadavg()[0] > args.max_load and time.monotonic() < end:
+            time.sleep(5.0)
     busy = domain_in_use()
     if busy:
         print(f"ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']} is in use ({', '.join(busy[:5])}): "
@@ -651,12 +661,15 @@ def main() -> int:
     print(f"steps/s: {undisturbed:.0f} undisturbed, {overall:.0f} over the kill phase "
           f"({core.k} steps); missed steps {sum(missed.values())} "
           f"({', '.join(f'{m} {v}' for m, v in missed.items())})")
-    print(f"wall {time.monotonic() - t_begin:.0f} s; load average "
-          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}; SHM of the killed processes: "
+    loads = bench.loads or [0.0]
+    print(f"wall {time.monotonic() - t_begin:.0f} s; 1-minute load average during the run "
+          f"{min(loads):.1f}-{max(loads):.1f} (median {statistics.median(loads):.1f}); "
+          f"SHM of the killed processes: "
           f"{len(bench.owned)} segments/ports, {left} left behind, {removed} files removed")
     if args.json:
         Path(args.json).write_text(json.dumps({
             "args": vars(args), "shm_peer_ports": shm_peers,
+            "load_min_median_max": [min(loads), statistics.median(loads), max(loads)],
             "steps_per_s_undisturbed": undisturbed, "steps_per_s_kill_phase": overall,
             "missed": missed, "kills": [{**asdict(k), "notice_s": k.notice_s,
                                          "reattach_s": k.reattach_s} for k in kills],
