@@ -221,6 +221,7 @@ class FalseLoss:
     # of the main thread (rclpy: where a module asserts its liveliness) and of all threads
     cpu_ms: dict = field(default_factory=dict)
     bench_loop_gap_ms: float | None = None   # longest pause of this process's spin loop
+    writer_event: str = ""              # the last change of any module's command writers
 
     @property
     def starved(self) -> bool:
@@ -288,6 +289,10 @@ class Bench:
         self.activity = "starting"
         self._seen = 0
         self._counts: dict[str, int] = {}
+        self._writers: dict[str, int] = {}
+        # (time, module, before, after): command writers the bridge's graph sees; a dead
+        # process's writer goes at its participant lease, a restarted one's comes at discovery
+        self.writer_events: list[tuple[float, str, int, int]] = []
         self._next_count_poll = 0.0
         self._next_foreign_poll = 0.0
         self._pending_unmatch: dict[str, list[Kill]] = {m: [] for m in scen.names}
@@ -409,6 +414,10 @@ class Bench:
             fl = FalseLoss(rec.module, "restarting" if restarting else "neighbour",
                            rec.wall_time, after, since, self.activity, rec.notice_latency_s)
             fl.cpu_ms, fl.bench_loop_gap_ms = self.cpu_before(rec.wall)
+            before = [e for e in self.writer_events if e[0] <= rec.wall + 0.02]
+            if before:
+                t, m, a, b = before[-1]
+                fl.writer_event = f"{m} {a}->{b} {1e3 * (rec.wall - t):.0f} ms before"
             self.run.false_losses.append(fl)
             print(f"    HEALTHY {rec.module} reported lost ({fl.kind}; {self.activity}; "
                   + (f"{1e3 * after:.0f} ms after the last SIGKILL; " if after is not None
@@ -423,6 +432,10 @@ class Bench:
         if now >= self._next_count_poll:
             self._next_count_poll = now + 0.02
             for m in self.scen.names:
+                w = self.bridge.count_publishers(protocol.topic(m, protocol.COMMAND))
+                if w != self._writers.get(m, w):
+                    self.writer_events.append((now, m, self._writers[m], w))
+                self._writers[m] = w
                 n = self.bridge.count_subscribers(protocol.topic(m, protocol.ENCODER))
                 before = self._counts.get(m, n)
                 self._counts[m] = n
@@ -523,6 +536,8 @@ def cpu_text(fl: FalseLoss) -> str:
         gap += f"; lockstep {lock['steps']} steps, awaiting {waits or 'nobody'}"
     window = fl.cpu_ms.get("bridge", {}).get("window_ms", 0)
     verdict = "STARVED" if fl.starved else "not starved"
+    if fl.writer_event:
+        gap += f"; last command-writer change: {fl.writer_event}"
     return (f"{verdict}: over the {window} ms before the notice: " + "; ".join(parts) + gap)
 
 
