@@ -495,10 +495,12 @@ class Bench:
         proc = self.procs[module]
         self.owned += owned_shm(proc.pid)
         self.activity = f"waiting for the notice of {module}'s kill"
-        os.kill(proc.pid, signal.SIGKILL)
+        os.kill(proc.pid, signal.SIGKILL if args.signal == "KILL" else signal.SIGINT)
         kill = Kill(module, proc.pid, time.monotonic())
         self.run.kills.append(kill)
         self._pending_unmatch[module].append(kill)
+        if not self.spin(lambda: proc.poll() is not None, timeout=10.0):
+            proc.kill()
         proc.wait(timeout=5)
         if not self.spin(lambda: kill.t_notice is not None, timeout=5.0):
             self.run.not_noticed += 1
@@ -553,6 +555,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--kills", type=int, default=30, help="SIGKILLs (0: throughput only)")
     parser.add_argument("--modules", type=int, default=3, help="module processes (>= 2)")
+    parser.add_argument("--signal", choices=("KILL", "INT"), default="KILL",
+                        help="how a module is stopped (INT: a clean stop, for comparison)")
     parser.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
     parser.add_argument("--duration", type=float, default=3600.0,
                         help="scenario length [simulated s]; the run stops after the kills")
@@ -591,7 +595,8 @@ def main() -> int:
         os.environ.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
     profile = configure_dds()
     print(f"bench_kill: {args.modules} module processes, lockstep {args.rate:g} Hz, "
-          f"{args.kills} kills, domain {os.environ['ROS_DOMAIN_ID']}, FASTDDS_BUILTIN_TRANSPORTS="
+          f"{args.kills} kills (SIG{args.signal}), domain {os.environ['ROS_DOMAIN_ID']}, "
+          f"FASTDDS_BUILTIN_TRANSPORTS="
           f"{os.environ.get('FASTDDS_BUILTIN_TRANSPORTS', '(unset)')}, profile "
           f"{Path(profile).name if profile else '(none)'}"
           f"{', cli starts' if args.cli_starts else ''}; load average "
