@@ -644,7 +644,7 @@ def main() -> int:
             summary = None
         finally:
             bench.close()
-        left, removed = (0, 0) if args.keep_shm else remove_zombies(bench.owned)
+            left, removed = (0, 0) if args.keep_shm else remove_zombies(bench.owned)
     if summary is None:
         return 3
 
