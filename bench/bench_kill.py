@@ -2,7 +2,7 @@
 lockstep bridge; does the bridge ever report a HEALTHY module lost?
 
     .venv/bin/python bench/bench_kill.py [--kills 30] [--modules 3] [--transport default]
-        [--profile FILE] [--cli-starts] [--json FILE]
+        [--profile FILE] [--cli-starts] [--signal KILL|INT] [--max-load L] [--json FILE]
 
 The bridge runs in this process (lockstep, brake policy, Section V modules, a scenario far
 longer than the run); every module is its own process (``python -m
@@ -29,6 +29,15 @@ transports and installs its own SHM + UDPv4 pair, so the variable has no effect 
 run prints whether shared memory is really in use (the bridge process maps other processes'
 SHM ports). ``--profile`` replaces the project's Fast DDS profile for every process (e.g.
 ``config/fastdds_udp_profile.xml``, which keeps the user traffic off shared memory).
+
+Each healthy loss also says whether it is explained by CPU starvation (the lost module's
+main thread, which asserts its liveliness, or the bridge's threads, which receive it, were
+runnable but waiting for a CPU >= STARVED_MS over the lease before the notice, from
+/proc/<pid>/task/*/schedstat), how far the lockstep got and whom it awaited meanwhile, and
+the last change of any module's command writers the bridge saw. ``--signal INT`` stops
+modules cleanly instead of SIGKILL; ``--max-load`` first waits for a quieter machine (it
+is shared: the load average during the run is printed). A ROS domain with other nodes on
+it is refused, and the run is aborted if foreign nodes join it.
 
 After the run the shared-memory files owned by the processes this run SIGKILLed (their
 own segment and ports, recorded from /proc/locks before each kill) are removed if nobody
