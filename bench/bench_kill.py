@@ -233,6 +233,11 @@ class FalseLoss:
     writer_event: str = ""              # the last change of any module's command writers
 
     @property
+    def cpu_known(self) -> bool:
+        """CPU figures cover at least half the lease (the sampler runs every 40 ms)."""
+        return self.cpu_ms.get("bridge", {}).get("window_ms", 0) >= 100
+
+    @property
     def starved(self) -> bool:
         lost, bridge = self.cpu_ms.get(self.module, {}), self.cpu_ms.get("bridge", {})
         return (lost.get("main_wait", 0) >= STARVED_MS
@@ -546,7 +551,8 @@ def cpu_text(fl: FalseLoss) -> str:
         waits = ", ".join(f"{m} {n}/{lock['samples']}" for m, n in sorted(lock["awaited"].items()))
         gap += f"; lockstep {lock['steps']} steps, awaiting {waits or 'nobody'}"
     window = fl.cpu_ms.get("bridge", {}).get("window_ms", 0)
-    verdict = "STARVED" if fl.starved else "not starved"
+    verdict = ("STARVED" if fl.starved else "not starved" if fl.cpu_known
+               else "CPU figures unknown (counted as not starved)")
     if fl.writer_event:
         gap += f"; last command-writer change: {fl.writer_event}"
     return (f"{verdict}: over the {window} ms before the notice: " + "; ".join(parts) + gap)
@@ -702,7 +708,8 @@ def main() -> int:
             "steps_per_s_undisturbed": undisturbed, "steps_per_s_kill_phase": overall,
             "missed": missed, "kills": [{**asdict(k), "notice_s": k.notice_s,
                                          "reattach_s": k.reattach_s} for k in kills],
-            "false_losses": [{**asdict(f), "starved": f.starved} for f in run.false_losses],
+            "false_losses": [{**asdict(f), "starved": f.starved, "cpu_known": f.cpu_known}
+                             for f in run.false_losses],
             "not_noticed": run.not_noticed, "not_reattached": run.not_reattached,
             "cli_runs": run.cli_runs, "reconfigurations": summary["reconfigurations"]},
             indent=1))
