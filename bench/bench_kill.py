@@ -312,7 +312,7 @@ class Bench:
         self._pending_unmatch: dict[str, list[Kill]] = {m: [] for m in scen.names}
         self._sched: list[tuple[float, dict]] = []      # (time, {name: sched_sample})
         self._next_sched = 0.0
-        self._loop: list[float] = []                     # spin loop timestamps, last 2 s
+        self._loop: list[float] = []                     # spin loop timestamps
         self.loads: list[float] = []                     # 1-minute load average, sampled
         for m in scen.names:
             self.start(m)
@@ -365,8 +365,8 @@ class Bench:
 
     def sample_cpu(self, now: float) -> None:
         self._loop.append(now)
-        if len(self._loop) > 4000:
-            del self._loop[:2000]
+        if len(self._loop) > 8000:
+            del self._loop[:4000]
         if now < self._next_sched:
             return
         self._next_sched = now + 0.04
@@ -375,7 +375,7 @@ class Bench:
         sample["_lockstep"] = (self.core.k, tuple(sorted(self.core.awaiting)))
         self._sched.append((now, sample))
         self.loads.append(os.getloadavg()[0])
-        while self._sched and now - self._sched[0][0] > 2.0:
+        while self._sched and now - self._sched[0][0] > 10.0:   # a suspect's record comes late
             self._sched.pop(0)
 
     def cpu_before(self, t_end: float, window: float = 0.2) -> tuple[dict, float | None]:
