@@ -77,7 +77,8 @@ NOTICE_GOAL_S = 0.25
 # A healthy loss counts as explained by CPU starvation when, over the lease before the
 # notice, the lost module's main thread (which asserts its liveliness) or the bridge
 # process's threads (which receive the assertions) were runnable but waiting for a CPU at
-# least this long in total: the lease is 200 ms and the module asserts every 50 ms.
+# least this long in total (or half the window, when it had to be widened to the nearest
+# samples): the lease is 200 ms and the module asserts every 50 ms.
 STARVED_MS = 100
 CLI_COMMANDS = (("node", "list", "--wait", "0.5"),
                 ("topic", "list", "--wait", "0.5"),
@@ -240,8 +241,8 @@ class FalseLoss:
     @property
     def starved(self) -> bool:
         lost, bridge = self.cpu_ms.get(self.module, {}), self.cpu_ms.get("bridge", {})
-        return (lost.get("main_wait", 0) >= STARVED_MS
-                or bridge.get("all_wait", 0) >= STARVED_MS)
+        limit = max(STARVED_MS, 0.5 * bridge.get("window_ms", 0))   # a widened window
+        return (lost.get("main_wait", 0) >= limit or bridge.get("all_wait", 0) >= limit)
 
 
 @dataclass
@@ -363,11 +364,11 @@ class Bench:
                 return False
             self.ex.spin_once(timeout_sec=0.005)
 
-    def sample_cpu(self, now: float) -> None:
+    def sample_cpu(self, now: float, force: bool = False) -> None:
         self._loop.append(now)
         if len(self._loop) > 8000:
             del self._loop[:4000]
-        if now < self._next_sched:
+        if now < self._next_sched and not force:
             return
         self._next_sched = now + 0.04
         sample = {m: sched_sample(p.pid) for m, p in self.procs.items() if p.poll() is None}
@@ -383,8 +384,12 @@ class Bench:
         if not self._sched:
             return {}, None
         t0 = t_end - window
-        first = min(self._sched, key=lambda e: abs(e[0] - t0))
-        last = min(self._sched, key=lambda e: abs(e[0] - t_end))
+        # the samples around the window (it widens when this process itself did not get to
+        # sample, which is a sign of starvation too)
+        before = [e for e in self._sched if e[0] <= t0 + 0.02]
+        after = [e for e in self._sched if e[0] >= t_end - 0.02]
+        first = before[-1] if before else self._sched[0]
+        last = after[0] if after else self._sched[-1]
         out = {}
         for name, b in last[1].items():
             a = first[1].get(name)
@@ -408,8 +413,8 @@ class Bench:
 
     def watch(self) -> None:
         """Classify new reconfigurations; poll the encoder readers' match counts."""
-        self.sample_cpu(time.monotonic())
         recs = self.core.reconfigurations
+        self.sample_cpu(time.monotonic(), force=self._seen < len(recs))
         while self._seen < len(recs):
             rec = recs[self._seen]
             self._seen += 1
