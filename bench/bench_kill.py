@@ -27,8 +27,8 @@ SHM) in this process before rclpy.init and so in every child. Note: with
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, rmw_fastrtps (Jazzy) disables the builtin
 transports and installs its own SHM + UDPv4 pair, so the variable has no effect there; the
 run prints whether shared memory is really in use (the bridge process maps other processes'
-SHM ports). ``--profile`` replaces the project's Fast DDS profile for every process (e.g.
-``config/fastdds_udp_profile.xml``, which keeps the user traffic off shared memory).
+SHM ports). ``--profile`` replaces the project's Fast DDS profile (UDPv4 on loopback, no
+shared memory) for every process, e.g. with one that leaves shared memory on, to compare.
 
 Each healthy loss also says whether it is explained by CPU starvation (the lost module's
 main thread, which asserts its liveliness, or the bridge's threads, which receive it, were
@@ -66,10 +66,13 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 from mrr_ftc_nodes import protocol
-from mrr_ftc_nodes.demo import module_command
+from mrr_ftc_nodes.core import latency
+from mrr_ftc_nodes.core.latency import LatencyConfig
+from mrr_ftc_nodes.lean_loop import LeanLoop
 from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.bridge_node import BridgeNode
+from mrr_sim_bridge.tools.demo import module_command
 
 ROOT = Path(__file__).resolve().parents[1]
 TRANSPORTS = {"default": None, "udp": "UDPv4", "shm": "SHM"}
@@ -317,6 +320,7 @@ class Bench:
         self.loads: list[float] = []                     # 1-minute load average, sampled
         for m in scen.names:
             self.start(m)
+        self.latency = latency.apply(LatencyConfig())  # as the bridge's main(), before rclpy
         rclpy.init()
         self.bridge = BridgeNode(scenario=scen, parameter_overrides=[
             Parameter("mode", value="lockstep"), Parameter("detach_policy", value="brake"),
@@ -355,14 +359,18 @@ class Bench:
 
     # -- spinning and watching
     def spin(self, until, timeout: float) -> bool:
+        """Run the bridge on its lean loop (as its main() does) until ``until()`` or the
+        timeout; whether ``until()`` held."""
         end = min(time.monotonic() + timeout, self.deadline)
-        while True:
+        reached = [False]
+
+        def stop() -> bool:
             self.watch()
-            if until():
-                return True
-            if time.monotonic() >= end:
-                return False
-            self.ex.spin_once(timeout_sec=0.005)
+            reached[0] = bool(until())
+            return reached[0] or time.monotonic() >= end
+
+        LeanLoop(self.bridge, self.bridge.lean_group, self.ex).run(stop=stop)
+        return reached[0]
 
     def sample_cpu(self, now: float, force: bool = False) -> None:
         self._loop.append(now)

@@ -9,14 +9,14 @@ writes. A child process, because Fast DDS reads its XML profile once per process
 configuration under test is set only in the environment of the processes this test starts
 (FASTRTPS_DEFAULT_PROFILES_FILE), whatever the pytest process itself loaded.
 
-Configuration: config/fastdds_udp_profile.xml, the recommended one: no shared memory for the
-ROS traffic (FASTDDS_BUILTIN_TRANSPORTS cannot do that under
+Configuration: the project's config/fastdds_profile.xml: no shared memory for the ROS
+traffic (FASTDDS_BUILTIN_TRANSPORTS cannot do that under
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, see the profile); the test checks that the bridge
-really maps no other process's SHM port. ``MRR_KILL_TEST_PROFILE=default`` runs it on the
-project's current configuration (shared memory) instead, where it fails: bench_kill.py
-measured about 5 % of kills or restarts followed by a healthy neighbour lost with shared
-memory and 0 in 90 without, at the same moderate load (``MRR_KILL_TEST_PROFILE=default
-MRR_KILL_TEST_KILLS=30`` shows it). ``MRR_KILL_TEST_KILLS=N`` changes the number of kills.
+really maps no other process's SHM port. ``MRR_KILL_TEST_PROFILE=FILE`` runs it with another
+profile, e.g. one without the participant block (shared memory on), where it fails:
+bench_kill.py measured about 5 % of kills or restarts followed by a healthy neighbour lost
+with shared memory and 0 in 124 without, at the same moderate load
+(``MRR_KILL_TEST_KILLS=30`` shows it). ``MRR_KILL_TEST_KILLS=N`` changes the number of kills.
 
 A healthy loss during which the lost module's main thread or the bridge's threads waited
 100 ms or more for a CPU (bench_kill.py reads /proc/<pid>/task/*/schedstat over the lease
@@ -43,10 +43,9 @@ import pytest
 from test.rosutil import domain_for
 
 ROOT = Path(__file__).resolve().parents[2]
-UDP_PROFILE = ROOT / "config" / "fastdds_udp_profile.xml"
 NOTICE_LIMIT_S = 0.25 + 0.05
 KILLS = int(os.environ.get("MRR_KILL_TEST_KILLS", "4"))
-UDP = os.environ.get("MRR_KILL_TEST_PROFILE", "udp") != "default"
+OTHER_PROFILE = os.environ.get("MRR_KILL_TEST_PROFILE")     # default: the project's
 
 
 def test_sigkills_are_noticed_in_time_and_never_hit_a_healthy_neighbour(tmp_path):
@@ -56,15 +55,15 @@ def test_sigkills_are_noticed_in_time_and_never_hit_a_healthy_neighbour(tmp_path
     cmd = [sys.executable, str(ROOT / "bench" / "bench_kill.py"), "--kills", str(KILLS),
            "--warmup", "1", "--gap", "0.5", "--attach-timeout", "20",
            "--wall-limit", str(60 + 15 * KILLS), "--json", str(out)]
-    if UDP:
-        cmd += ["--profile", str(UDP_PROFILE)]
+    if OTHER_PROFILE:
+        cmd += ["--profile", OTHER_PROFILE]
     run = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
                          timeout=120 + 20 * KILLS)
     print(run.stdout[-8000:], run.stderr[-3000:], sep="\n")
     assert run.returncode == 0 and out.exists(), "bench_kill.py did not complete (see output)"
     result = json.loads(out.read_text())
 
-    if UDP:
+    if not OTHER_PROFILE:
         assert result["shm_peer_ports"] == 0, "the bridge still maps other processes' SHM ports"
     kills = result["kills"]
     assert len(kills) == KILLS
