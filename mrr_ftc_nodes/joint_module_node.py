@@ -220,6 +220,7 @@ class JointModuleNode(Node):
         else:
             out = self.core.step(t, enc.position[0], enc.velocity[0], torque.tz)
         self._cmd_pub.publish(self._command_bytes.pack(sec, nanosec, effort=(out.tau_c,)))
+        self._last = out                    # the last step's output, for tests and tools
         accepted = out.state == OK
         if accepted:
             self._publish_record(t, sec, nanosec, out, enc.position[0], torque.tz)

@@ -124,8 +124,8 @@ def parameters_and_faults(ros):
         d = bridge.describe_parameter(spec.name)
         assert d.read_only == spec.read_only and d.description == spec.description
         if spec.low is not None:
-            assert (d.floating_point_range[0].from_value,
-                    d.floating_point_range[0].to_value) == (spec.low, spec.high)
+            ranged = d.integer_range or d.floating_point_range       # int or float setting
+            assert (ranged[0].from_value, ranged[0].to_value) == (spec.low, spec.high)
     assert bridge.get_parameter("wait_for_modules").value == list(scen.names)
     assert ros.spin_until(lambda: bridge.core.k > 100, timeout=10.0)
     # as `mrr fault m1 0.5` does it: the SetParameters service of /mrr/sim_bridge
