@@ -47,15 +47,17 @@ class LatencyConfig:
 
 def set_fifo(priority: int) -> int:
     """SCHED_FIFO at ``priority`` for every thread of this process (threads started later
-    inherit it); the number of threads set."""
+    inherit it, child processes do not: a process it starts, e.g. a CLI command's Python
+    start-up, must not run at the nodes' priority); the number of threads set."""
     param = os.sched_param(priority)
+    policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
     try:
         tids = [int(t) for t in os.listdir("/proc/self/task")]
     except OSError:
         tids = [0]
     for tid in tids:
         try:
-            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+            os.sched_setscheduler(tid, policy, param)
         except ProcessLookupError:
             continue          # the thread ended meanwhile
     return len(tids)

@@ -35,6 +35,9 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool
 
 from mrr_ftc_nodes import protocol
+from mrr_ftc_nodes.core import latency
+from mrr_ftc_nodes.core.latency import LatencyConfig
+from mrr_ftc_nodes.lean_loop import LeanGroup, LeanLoop
 from mrr_sim_bridge import report, runner
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.tools.ros_graph import message_to_yaml
@@ -98,7 +101,8 @@ class DemoMonitor(Node):
         self.sim_time = 0.0
         self.out = out
         self.lines: list[str] = []
-        self.recorder = StepRecorder(self, modules)
+        self.lean_group = LeanGroup()        # the residual streams, every step of every module
+        self.recorder = StepRecorder(self, modules, self.lean_group)
         self.create_subscription(Clock, "/clock", self._on_clock, 10)
         self._flags: dict[str, bool] = {}
         for name in modules:
@@ -113,7 +117,9 @@ class DemoMonitor(Node):
         if self._flags.get(module) == msg.data:
             return                      # heartbeat of an unchanged flag
         self._flags[module] = msg.data
-        line = (f"[sim t = {self.sim_time:7.3f} s] {protocol.topic(module, protocol.FAULT)}\n"
+        # the step the module's record first showed the flag (/clock runs 10 ms apart)
+        t = self.recorder.fault_since.get(module, self.sim_time) if msg.data else self.sim_time
+        line = (f"[sim t = {t:7.3f} s] {protocol.topic(module, protocol.FAULT)}\n"
                 f"{message_to_yaml(msg)}---")
         self.lines.append(line)
         print(line, file=self.out, flush=True)
@@ -174,10 +180,13 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
         procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
         return procs[name]
 
+    for line in latency.apply(LatencyConfig()):     # scheduled like the nodes it records
+        print(line)
     rclpy.init()
     monitor = DemoMonitor(scen.names)
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
+    lean = LeanLoop(monitor, monitor.lean_group, executor)
     result = DemoResult(metrics={}, paths=[])
     wall0 = time.monotonic()
     try:
@@ -192,8 +201,9 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
                                    f"{logs}")
         start("sim_bridge", bridge_command(scen_file, plan.policy, plan.mode))
         end = scen.duration - scen.control_period
-        while monitor.recorder.last_time() < end - 1e-9:
-            executor.spin_once(timeout_sec=0.05)
+
+        def finished() -> bool:
+            """The kill, the restart and the checks, between the lean loop's waits."""
             t = monitor.sim_time
             if result.kill_wall is None and t >= plan.kill_at:
                 os.kill(procs[plan.kill_module].pid, signal.SIGKILL)
@@ -212,6 +222,9 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
                                    f"see {logs / 'sim_bridge.log'}")
             if time.monotonic() - wall0 > plan.timeout_s:
                 raise TimeoutError(f"demo did not finish within {plan.timeout_s:g} s wall")
+            return monitor.recorder.last_time() >= end - 1e-9
+
+        lean.run(stop=finished)
         wall = time.monotonic() - wall0
         rec = monitor.recorder.to_recorder(scen)
         thresholds, onsets = runner.thresholds_of(scen), runner.onsets_of(scen)

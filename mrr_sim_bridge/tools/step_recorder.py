@@ -16,7 +16,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from mrr_ftc_nodes import cdr, protocol
-from mrr_ftc_nodes.core.timebase import NS_PER_S
+from mrr_ftc_nodes.core.timebase import NS_PER_S, ns_to_time
 from mrr_sim_bridge.report import CHANNELS, Recorder
 from mrr_sim_bridge.scenario import Scenario
 
@@ -24,7 +24,7 @@ from mrr_sim_bridge.scenario import Scenario
 class StepRecorder:
     """Collects every module's residual stream on ``node``."""
 
-    def __init__(self, node: Node, modules: Sequence[str]):
+    def __init__(self, node: Node, modules: Sequence[str], callback_group=None):
         self.modules = tuple(modules)
         self.rows: dict[int, dict[str, tuple]] = {}
         self.counts = dict.fromkeys(self.modules, 0)
@@ -35,8 +35,9 @@ class StepRecorder:
         self._subs = [node.create_subscription(
             JointState, protocol.topic(name, protocol.RESIDUAL),
             lambda data, n=name: self._on_residual(n, layout[n], data), protocol.RECORD_QOS,
-            raw=True)      # decoded here: a message object costs more than the step
+            raw=True, callback_group=callback_group)   # decoded here: cheaper than a message
             for name in self.modules]
+        self.fault_since: dict[str, float] = {}     # first recorded step with the flag up
 
     def matched(self) -> bool:
         """Every module's residual stream has a matched publisher (start stepping after)."""
@@ -50,6 +51,8 @@ class StepRecorder:
             return
         v = dict(zip(msg.names, msg.position, strict=False))
         key = msg.sec * NS_PER_S + msg.nanosec
+        if v["fault"] > 0.5 and module not in self.fault_since:
+            self.fault_since[module] = ns_to_time(key)
         self.rows.setdefault(key, {})[module] = (
             v["q"], v["q_d"], v["residual"], v["fault"], v["tau_c"], v["tau_s"], math.nan,
             v["k_hat"])

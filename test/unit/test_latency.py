@@ -1,5 +1,6 @@
 """Latency settings of a node process: applied when asked for, reported either way."""
 import gc
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -31,11 +32,15 @@ def test_rt_priority_is_applied_or_its_refusal_reported():
     code = ("import os; from mrr_ftc_nodes.core.latency import LatencyConfig, apply; "
             "import threading, time; threading.Thread(target=time.sleep, args=(2,)).start(); "
             "print(apply(LatencyConfig(rt_priority=5, gc_freeze=False))[0]); "
-            "print(all(os.sched_getscheduler(int(t)) == os.SCHED_FIFO "
-            "for t in os.listdir('/proc/self/task')))")
+            "print(all(os.sched_getscheduler(int(t)) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO "
+            "for t in os.listdir('/proc/self/task'))); "
+            "import subprocess, sys; print(subprocess.run([sys.executable, '-c', "
+            "'import os; print(os.sched_getscheduler(0))'], capture_output=True, "
+            "text=True).stdout.strip())")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, check=True).stdout.splitlines()
     if out[1] == "True":
         assert out[0] == "latency.rt_priority: SCHED_FIFO at priority 5 (2 threads)"
+        assert out[2] == str(os.SCHED_OTHER)          # a child process starts normal
     else:
         assert "SCHED_FIFO refused by the system" in out[0]
