@@ -23,7 +23,7 @@ import rclpy
 import yaml
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from stock_probe import stock_steps_per_s
+from stock_probe import stock_steps_per_s, stop
 
 from mrr_ftc_nodes.core import latency
 from mrr_ftc_nodes.core.latency import LatencyConfig
@@ -61,18 +61,6 @@ def start_modules(raw: dict, folder: Path) -> list[subprocess.Popen]:
                               str(params), "-p", "use_sim_time:=true", "--log-level", "error"],
                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             for name in scen.names]
-
-
-def stop(procs):
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    for p in procs:
-        try:
-            p.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
 
 
 def run_bridge(raw: dict, *, mode: str = "lockstep", kill_at: float | None = None,

@@ -110,14 +110,20 @@ def stock_steps_per_s(n: int, seconds: float = 5.0) -> float:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-        for p in procs:
+        stop(procs)
+
+
+def stop(procs: list[subprocess.Popen]) -> None:
+    """End the processes this benchmark started: SIGINT, then SIGKILL after 5 s."""
+    for p in procs:
+        if p.poll() is None:
             p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+    for p in procs:
+        try:
+            p.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
 
 
 if __name__ == "__main__":
