@@ -105,10 +105,12 @@ class JointModuleNode(Node):
                                                    protocol.RECORD_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, protocol.DIAGNOSTICS, 10)
         self.lean_group = LeanGroup()
-        self.create_subscription(JointState, protocol.ENCODER, self._on_encoder,
-                                 protocol.STREAM_QOS, callback_group=self.lean_group, raw=True)
-        self.create_subscription(WrenchStamped, protocol.TORQUE, self._on_torque,
-                                 protocol.STREAM_QOS, callback_group=self.lean_group, raw=True)
+        for slot, (msg_type, stream, layout) in enumerate((
+                (JointState, protocol.ENCODER, self._encoder_layout),
+                (WrenchStamped, protocol.TORQUE, self._torque_layout))):
+            self.create_subscription(msg_type, stream, self._sample_handler(slot, layout, stream),
+                                     protocol.STREAM_QOS, callback_group=self.lean_group,
+                                     raw=True)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
         self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat, clock=steady)
@@ -166,21 +168,16 @@ class JointModuleNode(Node):
         self._config_warned = self._config_warned or bool(self.setup.warnings)
 
     # --- data path --------------------------------------------------------------------
-    def _on_encoder(self, data: bytes) -> None:
-        try:
-            enc = self._encoder_layout.decode(data)
-        except cdr.CdrError as exc:
-            self._refuse(f"encoder: malformed message ({exc})")
-            return
-        self._collect(enc.sec * NS_PER_S + enc.nanosec, 0, enc)
-
-    def _on_torque(self, data: bytes) -> None:
-        try:
-            torque = self._torque_layout.decode(data)
-        except cdr.CdrError as exc:
-            self._refuse(f"torque: malformed message ({exc})")
-            return
-        self._collect(torque.sec * NS_PER_S + torque.nanosec, 1, torque)
+    def _sample_handler(self, slot: int, layout, stream: str):
+        """The raw callback of one measurement stream: decode, then pair by stamp."""
+        def on_sample(data: bytes) -> None:
+            try:
+                msg = layout.decode(data)
+            except cdr.CdrError as exc:
+                self._refuse(f"{stream}: malformed message ({exc})")
+                return
+            self._collect(msg.sec * NS_PER_S + msg.nanosec, slot, msg)
+        return on_sample
 
     def _refuse(self, reason: str) -> None:
         """A buffer that is no message of its type: no stamp to answer, counted and
