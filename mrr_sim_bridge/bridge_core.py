@@ -49,6 +49,7 @@ from mrr_sim_bridge.bridge_records import (
     ModuleCounters,
     Phase,
     Reconfiguration,
+    ResponseTimes,
     Sample,
     StepSamples,
     Verdict,
@@ -129,6 +130,7 @@ class BridgeCore:
         self.live: set[str] = set()
         self.attached: tuple[str, ...] = ()
         self.counters = {n: ModuleCounters() for n in self.names}
+        self.response = {n: ResponseTimes() for n in self.names}
         self.reconfigurations: list[Reconfiguration] = []
         self.k_true = dict.fromkeys(self.names, 1.0)
         self.sensor_offsets: dict[str, float] = {}       # changed by events (mu, eq. 8)
@@ -348,7 +350,10 @@ class BridgeCore:
             verdict = Verdict.DROPPED
         counters.add(verdict)
         if verdict is not Verdict.INVALID:
-            self._last_heard[name] = time.monotonic() if now is None else now
+            now = time.monotonic() if now is None else now
+            self._last_heard[name] = now
+            if verdict is Verdict.ACCEPTED:
+                self.response[name].add(now - self.step_wall)
         if name in self.probation:
             if verdict in (Verdict.ACCEPTED, Verdict.LATE, Verdict.DUPLICATE,
                            Verdict.DROPPED):

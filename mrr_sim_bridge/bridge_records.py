@@ -3,7 +3,8 @@ per-module counters, reconfiguration records, the samples of a step and the step
 from __future__ import annotations
 
 import enum
-from dataclasses import asdict, dataclass
+import math
+from dataclasses import asdict, dataclass, field
 
 COUNTER_FIELDS = ("accepted", "late", "wrong_stamp", "invalid", "missed", "duplicate",
                   "unexpected", "dropped", "measurements_dropped")
@@ -41,6 +42,45 @@ class ModuleCounters:
 
     def as_dict(self) -> dict[str, int]:
         return asdict(self)
+
+
+RESPONSE_BIN_S = 25e-6     # resolution of the response-time histogram [s]
+RESPONSE_BINS = 400        # 0 .. 10 ms; slower answers share the last bin
+
+
+@dataclass
+class ResponseTimes:
+    """Wall time from a step's samples going out to a module's accepted command for that
+    step, as a fixed histogram: a 60 s run at 1 kHz costs no memory and the percentiles
+    show the tail that makes commands late in realtime mode."""
+
+    counts: list[int] = field(default_factory=lambda: [0] * RESPONSE_BINS)
+    n: int = 0
+    max_s: float = 0.0
+
+    def add(self, seconds: float) -> None:
+        if not math.isfinite(seconds) or seconds < 0.0:
+            return
+        self.counts[min(RESPONSE_BINS - 1, int(seconds / RESPONSE_BIN_S))] += 1
+        self.n += 1
+        self.max_s = max(self.max_s, seconds)
+
+    def percentile(self, p: float) -> float | None:
+        """Upper edge of the bin holding the p-th percentile [s] (None without data)."""
+        if self.n == 0:
+            return None
+        rank, seen = p / 100.0 * self.n, 0
+        for i, c in enumerate(self.counts):
+            seen += c
+            if seen >= rank and c:
+                return min((i + 1) * RESPONSE_BIN_S, self.max_s)
+        return self.max_s
+
+    def as_dict(self) -> dict[str, float | int | None]:
+        ms = {f"p{p:g}_ms".replace(".", "_"): (None if (v := self.percentile(p)) is None
+                                               else 1e3 * v)
+              for p in (50, 99, 99.9)}
+        return {"n": self.n, **ms, "max_ms": 1e3 * self.max_s if self.n else None}
 
 
 @dataclass

@@ -32,6 +32,7 @@ def summary(core, now: float | None = None) -> dict:
         "counters": {n: c.as_dict() for n, c in core.counters.items()},
         "miss_rate": {n: c.missed / max(1, c.accepted + c.missed)
                       for n, c in core.counters.items()},
+        "response": {n: r.as_dict() for n, r in core.response.items()},
         "reconfigurations": [r.as_dict() for r in core.reconfigurations],
         "tracking": {n: {"max_abs_rad": mx, "rms_rad": math.sqrt(ss / c) if c else None,
                          "samples": c}

@@ -606,3 +606,23 @@ def test_a_module_braked_while_cut_off_raises_no_fault_when_it_answers_again():
     assert braked_interval_flags(max_gap=0.1)["m3"] == []
     # the same run read as one long control period (the gap rule off) is a false fault
     assert braked_interval_flags(max_gap=3600.0)["m3"] != []
+
+
+def test_response_times_are_measured_from_the_samples_to_the_accepted_command():
+    core = make_core(live=("m1", "m2", "m3"))
+    answers_ms = {"m1": 0.1, "m2": 0.4, "m3": 3.0}
+    for k in range(10):
+        begun = 10.0 * k
+        step = core.begin_step(now=begun)
+        for name, ms in answers_ms.items():
+            core.offer_command(name, step.key, [name], [0.0], now=begun + ms * 1e-3)
+        core.finish_step(now=begun + 5e-3)
+    core.offer_command("m1", step.key, ["m1"], [0.0], now=99.0)   # not accepted: not counted
+    s = core.summary(now=100.0)["response"]
+    for name, ms in answers_ms.items():
+        r = s[name]
+        assert r["n"] == 10
+        assert r["max_ms"] == pytest.approx(ms)
+        # the histogram's resolution is 25 µs: the percentiles are the bin's upper edge
+        assert ms <= r["p50_ms"] <= ms + 0.025 + 1e-9
+        assert ms <= r["p99_9_ms"] <= ms + 0.025 + 1e-9
