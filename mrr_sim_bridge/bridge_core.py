@@ -339,6 +339,14 @@ class BridgeCore:
         return StepSamples(self.k, t, self.key,
                            tuple(s for s in self._samples if s.name in live))
 
+    def samples_out(self, now: float) -> None:
+        """The current step's samples went out at ``now`` (realtime: begun early, published
+        at the tick): the response times and the suspects' grace run from here."""
+        self.step_wall = now
+        for entry in self._suspects.values():
+            if entry[2] is not None:
+                entry[2] = max(entry[2], now)
+
     def offer_command(self, name: str, key: int, names: Sequence[str],
                       effort: Sequence[float], now: float | None = None) -> Verdict:
         """A command from module ``name``'s topic: stamp key, JointState name and effort."""

@@ -151,6 +151,7 @@ class BridgeNode(Node):
         self._diag_timer = self.create_timer(DIAG_PERIOD_S, self._publish_diagnostics,
                                              clock=steady)
         self._rt_timer = None
+        self._prepared: StepSamples | None = None   # realtime: next samples, for the tick
         if self.core.mode == "realtime":
             period = 1.0 / (self.scenario.control_rate * self.realtime_factor)
             self._rt_timer = self.create_timer(period, self._on_realtime_tick, clock=steady,
@@ -262,8 +263,11 @@ class BridgeNode(Node):
                 return
             core.offer_command(module, cmd.sec * NS_PER_S + cmd.nanosec, cmd.names,
                                cmd.effort, time.monotonic())
-            if core.mode == "lockstep" and core.complete:
-                self._advance()
+            if core.complete:
+                if core.mode == "lockstep":
+                    self._advance()
+                elif self._prepared is None and not self.done:
+                    self._prepare()
         return cb
 
     def _poll_live(self, now: float) -> None:
@@ -338,18 +342,27 @@ class BridgeNode(Node):
             self._advance_from_idle()
 
     # ------------------------------------------------------------------ stepping
+    def in_slack(self) -> bool:
+        """Whether a housekeeping now delays no deadline (see LeanLoop): always in
+        lockstep (only throughput counts); in realtime once the next step is prepared, or
+        while not stepping."""
+        if self.core.mode == "lockstep":
+            return True
+        return self._prepared is not None or self.core.phase is not Phase.AWAITING
+
     def _begin(self) -> StepSamples | None:
-        """begin_step and publish its /clock and samples; None when the run is over."""
+        """begin_step and publish its samples and /clock; None when the run is over."""
         step = self.core.begin_step(time.monotonic())
         if step is None:
             self._on_done()
             return None
+        self._publish_samples(step)
+        return step
+
+    def _publish_samples(self, step: StepSamples) -> None:
+        """The step's samples first (the modules wait for them), then /clock when due."""
         t = step.t
         sec, nanosec = divmod(step.key, NS_PER_S)
-        if self._clock_t is None or t < self._clock_t \
-                or t - self._clock_t >= self.clock_period - EVENT_TOL_S:
-            self._clock_pub.publish(cdr.encode_clock(sec, nanosec))
-            self._clock_t = t
         for s in step.samples:
             if s.encoder:
                 self._enc_pub[s.name].publish(
@@ -357,7 +370,24 @@ class BridgeNode(Node):
             if s.torque:
                 self._tq_pub[s.name].publish(self._tq_bytes[s.name].pack(sec, nanosec,
                                                                          tz=s.tau_s))
-        return step
+        if self._clock_t is None or t < self._clock_t \
+                or t - self._clock_t >= self.clock_period - EVENT_TOL_S:
+            self._clock_pub.publish(cdr.encode_clock(sec, nanosec))
+            self._clock_t = t
+
+    def _prepare(self) -> None:
+        """Realtime, every command of the step in before the tick: integrate the step and
+        read the next samples now, in the slack, so that the tick only publishes them (the
+        physics is off the modules' deadline). The same computation as at the tick: the
+        commands are those of this step either way."""
+        core = self.core
+        core.finish_step()
+        tick = time.monotonic() + max(0, self._rt_timer.time_until_next_call() or 0) * 1e-9
+        step = core.begin_step(tick)
+        if step is None:
+            self._on_done()
+        else:
+            self._prepared = step
 
     def _advance(self, force: bool = False) -> None:
         """Lockstep: finish the current step if complete (or forced by the timeout) and begin
@@ -384,6 +414,11 @@ class BridgeNode(Node):
 
     def _on_realtime_tick(self) -> None:
         core = self.core
+        if self._prepared is not None:
+            step, self._prepared = self._prepared, None
+            core.samples_out(time.monotonic())
+            self._publish_samples(step)
+            return
         if core.phase is Phase.AWAITING:
             core.finish_step()                  # who did not answer holds: a miss
         if core.phase is Phase.IDLE:
