@@ -140,6 +140,11 @@ class JointModuleNode(Node):
     def rejected(self) -> int:
         return self.core.rejected
 
+    def in_slack(self) -> bool:
+        """Between steps: no sample waits for its partner (the lean loop's housekeeping
+        goes here, after the command is out)."""
+        return not self._pending
+
     # --- parameters -------------------------------------------------------------------
     @staticmethod
     def _core_of(setup: NodeSetup) -> JointModuleCore:

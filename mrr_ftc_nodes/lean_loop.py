@@ -19,11 +19,18 @@ How:
   ``_rclpy.WaitSet`` (the low-level wait set ``rclpy.wait_for_message`` uses) over them and
   the SIGINT guard condition; each ready subscription is drained with
   ``take_message(type, raw=True)``, each ready timer is called;
-* every ``housekeeping_s`` the executor is spun with a zero timeout a few times for the
-  rest: parameter services (``mrr fault``, ``ros2 param set``), liveliness events,
-  diagnostics, heartbeats, state snapshots, ``/clock``.
+* every ``housekeeping_s`` the executor is spun with a zero timeout for the rest:
+  parameter services (``mrr fault``, ``ros2 param set``), liveliness events, diagnostics,
+  heartbeats, state snapshots.
 
-A stalled housekeeping delays only those entities; the per-step path never waits for them.
+When: a housekeeping costs a few hundred µs (the executor builds a wait set over every
+entity of the node), as much as a module's whole step, so where it falls decides whether a
+realtime step is on time. It runs right after a round of per-step work that left the node
+in ``slack`` (the node's predicate: a module has answered its samples, the realtime bridge
+has all commands and its next samples ready), where the next deadline is furthest away.
+Only when it is overdue by one more period (no per-step traffic, or never in slack) does
+the wait time out for it. A stalled housekeeping delays only those entities; the per-step
+path never waits for them.
 """
 from __future__ import annotations
 
@@ -62,15 +69,19 @@ class LeanLoop:
     ``executor`` (which spins ``node`` and possibly others) between them.
 
     ``handlers`` maps each subscription to the function called with each raw message
-    (default: the subscription's own callback)."""
+    (default: the subscription's own callback). ``slack()`` tells whether the node is between
+    steps, where a housekeeping delays no deadline (default: the node's own ``in_slack``
+    method if it has one, else always)."""
 
     def __init__(self, node: Node, group: LeanGroup, executor: Executor, *,
                  handlers: dict[Subscription, Callable[[bytes], None]] | None = None,
-                 housekeeping_s: float = HOUSEKEEPING_S):
+                 housekeeping_s: float = HOUSEKEEPING_S,
+                 slack: Callable[[], bool] | None = None):
         self.node = node
         self.group = group
         self.executor = executor
         self.housekeeping_s = float(housekeeping_s)
+        self.slack = slack or getattr(node, "in_slack", None) or (lambda: True)
         handlers = handlers or {}
         self._subs = [(s, handlers.get(s, s.callback)) for s in node.subscriptions
                       if s.callback_group is group]
@@ -91,13 +102,15 @@ class LeanLoop:
                                   context.handle)
         ready_of = wait_set.get_ready_entities
         self.group.served_by_executor = False
+        period, slack = self.housekeeping_s, self.slack
         try:
-            next_housekeeping = time.monotonic()
+            due = time.monotonic()
             while not stop() and context.ok():
                 now = time.monotonic()
-                if now >= next_housekeeping:
+                if now >= due + period or (now >= due and slack()):
                     self._serve_executor()
-                    next_housekeeping = now + self.housekeeping_s
+                    now = time.monotonic()
+                    due = now + period
                     if stop() or not context.ok():
                         break
                 wait_set.clear_entities()
@@ -108,7 +121,7 @@ class LeanLoop:
                 for guard in guards:
                     wait_set.add_guard_condition(guard.handle)
                 wait_set.add_guard_condition(sigint.handle)
-                wait_set.wait(max(0, int((next_housekeeping - now) * 1e9)))
+                wait_set.wait(max(0, int((due + period - now) * 1e9)))
                 if subs and ready_of("subscription"):
                     self._take()
                 if timers:
