@@ -1,8 +1,10 @@
 """Process settings for a live (realtime) run: scheduling priority and the garbage collector.
 
 Both nodes declare :class:`LatencyConfig` as their ``latency.*`` parameters and their
-``main()`` applies it once at start (:func:`apply`), before the loop runs; a node built
-in-process (tests, composition) changes nothing of its host process.
+``main()`` applies it once the node is built (:func:`apply`), before the loop runs; a node
+built in-process (tests, composition) changes nothing of its host process. The bridge
+applies ``rt_priority`` in realtime mode only (a lockstep run is CPU-bound and would starve
+the machine at FIFO).
 
 * ``rt_priority`` > 0 (default 50, as ros2_control's control node uses): ``SCHED_FIFO`` at
   that priority for every thread of the process, the DDS transport's receive threads
@@ -46,9 +48,10 @@ class LatencyConfig:
 
 
 def set_fifo(priority: int) -> int:
-    """SCHED_FIFO at ``priority`` for every thread of this process (threads started later
-    inherit it, child processes do not: a process it starts, e.g. a CLI command's Python
-    start-up, must not run at the nodes' priority); the number of threads set."""
+    """SCHED_FIFO at ``priority`` for every thread of this process now; the number of
+    threads set. With ``SCHED_RESET_ON_FORK`` neither child processes nor threads started
+    later inherit it (a process started from here, e.g. a CLI command's Python start-up,
+    must not run at the nodes' priority): call it once the node and its DDS threads exist."""
     param = os.sched_param(priority)
     policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
     try:

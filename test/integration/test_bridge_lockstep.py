@@ -15,6 +15,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 
 from mrr_ftc_nodes import protocol
+from mrr_ftc_nodes.core.latency import LatencyConfig
 from mrr_ftc_nodes.core.timebase import to_ns as stamp_key_of
 from mrr_sim_bridge import report, runner, scenario
 from mrr_sim_bridge.bridge_node import BridgeNode
@@ -151,6 +152,7 @@ def parameters_and_faults(ros):
     assert ros.spin_until(lambda: bridge.core.payload_mass == 2.0, timeout=5.0)
     assert bridge.core.plant.payload_mass == 2.0
     assert not bridge.set_parameters([Parameter("mode", value="realtime")])[0].successful
+    assert bridge.latency.rt_priority == 0        # lockstep is CPU-bound: no FIFO for it
     statuses = []
     listener = ros.add(rclpy.create_node("diag_listener", context=ros.context))
     listener.create_subscription(DiagnosticArray, "/diagnostics",
@@ -172,6 +174,8 @@ def realtime_rate(ros):
     scen = short_scenario(0.2)
     bridge = add_bridge_and_responders(ros, scen, record=False, mode="realtime",
                                        realtime_factor=0.1)
+    # the realtime bridge asks for the nodes' FIFO priority (applied by its main())
+    assert bridge.latency.rt_priority == LatencyConfig().rt_priority > 0
     assert ros.spin_until(lambda: bridge.done, timeout=15.0), bridge.core.summary()
     s = bridge.summary
     assert s["steps"] == 201
