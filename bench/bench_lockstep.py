@@ -49,7 +49,10 @@ def chain_raw(n: int, duration: float, rate: float) -> dict:
     return raw
 
 
-def start_modules(raw: dict, folder: Path) -> list[subprocess.Popen]:
+def start_modules(raw: dict, folder: Path,
+                  extra_args=lambda name: []) -> list[subprocess.Popen]:
+    """One joint_module process per module of ``raw``; ``extra_args(name)`` adds ROS
+    arguments (after ``--ros-args``)."""
     scen_file = folder / "scenario.yaml"
     scen_file.write_text(yaml.safe_dump(raw))
     scen = scenario_mod.load(scen_file)
@@ -58,20 +61,24 @@ def start_modules(raw: dict, folder: Path) -> list[subprocess.Popen]:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     return [subprocess.Popen([sys.executable, "-m", "mrr_ftc_nodes.joint_module_node",
                               "--ros-args", "-p", f"module:={name}", "--params-file",
-                              str(params), "-p", "use_sim_time:=true", "--log-level", "error"],
+                              str(params), "-p", "use_sim_time:=true", "--log-level", "error",
+                              *extra_args(name)],
                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             for name in scen.names]
 
 
 def run_bridge(raw: dict, *, mode: str = "lockstep", kill_at: float | None = None,
-               wall_limit: float = 600.0) -> tuple[dict, float | None]:
-    """Run one bridge with module processes; return its summary and the SIGKILL time."""
+               wall_limit: float = 600.0, folder: Path | None = None,
+               extra_args=lambda name: []) -> tuple[dict, float | None]:
+    """Run one bridge with module processes; return its summary and the SIGKILL time.
+    The modules' files go to ``folder`` (default: a temporary one)."""
     with tempfile.TemporaryDirectory() as tmp:
-        procs = start_modules(raw, Path(tmp))
+        procs = start_modules(raw, folder or Path(tmp), extra_args)
         scen = scenario_mod.from_dict(raw)
         rclpy.init()
         bridge = BridgeNode(scenario=scen, parameter_overrides=[
             Parameter("mode", value=mode), Parameter("start_timeout", value=60.0)])
+        latency.apply(bridge.latency)      # after the node exists, as the bridge's main()
         ex = SingleThreadedExecutor()
         ex.add_node(bridge)
         killed = None
@@ -103,8 +110,7 @@ def main():
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 90))
     configure_dds()
-    for line in latency.apply(LatencyConfig()):     # the bridge's main() does the same
-        print(line)
+    print(f"latency settings of every process: {LatencyConfig()}")
     print(f"lockstep, 1 kHz control, {args.seconds:g} s simulated, one process per module; "
           "reference: the stock-rclpy probe with the same traffic (bench/stock_probe.py):")
     print(f"  {'modules':>7} {'steps/s':>8} {'missed':>7} {'stock probe':>12} {'ratio':>6}")
