@@ -180,10 +180,11 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
         procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
         return procs[name]
 
-    for line in latency.apply(LatencyConfig()):     # scheduled like the nodes it records
-        print(line)
     rclpy.init()
     monitor = DemoMonitor(scen.names)
+    # scheduled like the nodes it records, once its DDS threads exist (they do not inherit)
+    for line in latency.apply(LatencyConfig()):
+        print(line)
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
     lean = LeanLoop(monitor, monitor.lean_group, executor)
