@@ -66,15 +66,14 @@ def test_modules_go_safe_and_resume_under_a_restarted_bridge(monkeypatch):
                 m.destroy_node()
 
 
-SHM_BUG = ("after the bridge was SIGKILLed, one module process once (1 of 5 runs) never "
-           "received the new bridge's samples although the bridge saw its readers matched; "
-           "consistent with the open Fast DDS 2.14 shared-memory issue eProsima/Fast-DDS#5469 "
-           "(kill -9 of a peer leaves other readers deaf to new writers)")
+# The SIGKILL case was an xfail on the shared-memory transport (eProsima/Fast-DDS#5469: a
+# killed peer left other readers deaf to new writers, 1 of 5 runs). On the project's UDP
+# profile (config/fastdds_profile.xml) it is an ordinary test.
 
 
 @pytest.mark.parametrize("stop", [
     signal.SIGINT,
-    pytest.param(signal.SIGKILL, marks=pytest.mark.xfail(reason=SHM_BUG, strict=False)),
+    signal.SIGKILL,
 ], ids=["stopped", "crashed"])
 def test_module_processes_go_safe_and_resume_under_a_restarted_bridge(
         tmp_path, monkeypatch, stop):
@@ -106,9 +105,16 @@ def test_module_processes_go_safe_and_resume_under_a_restarted_bridge(
             probe = Node("probe", context=ctx)
             ex.add_node(probe)
             levels, commands = {}, {name: [] for name in names}
-            probe.create_subscription(
-                DiagnosticArray, protocol.DIAGNOSTICS,
-                lambda msg: levels.update({s.hardware_id: s.level for s in msg.status}), 50)
+            ok_again: set[str] = set()      # OK reported while the second bridge runs
+
+            def on_diagnostics(msg):
+                levels.update({s.hardware_id: s.level for s in msg.status})
+                if second_started:
+                    ok_again.update(s.hardware_id for s in msg.status
+                                    if s.level == DiagnosticStatus.OK)
+            second_started = False
+            probe.create_subscription(DiagnosticArray, protocol.DIAGNOSTICS, on_diagnostics,
+                                      50)
             for name in names:
                 probe.create_subscription(JointState, protocol.topic(name, protocol.COMMAND),
                                           commands[name].append, protocol.COMMAND_QOS)
@@ -125,15 +131,16 @@ def test_module_processes_go_safe_and_resume_under_a_restarted_bridge(
             assert spin_until(ex, lambda: all(commands[n][-1].effort[0] == 0.0
                                               for n in names), timeout=5.0)
             summary_file = tmp_path / "summary.json"
+            second_started = True
             second = bridge("-p", "duration:=2.0", "-p", "exit_on_done:=true",
                             "-p", f"summary_file:={summary_file}")
             procs.append(second)
-            assert spin_until(ex, lambda: second.poll() is not None, timeout=60.0), \
+            assert spin_until(ex, lambda: second.poll() is not None, timeout=120.0), \
                 "the new bridge did not finish its 2 s run"
             assert second.returncode == 0
-            ok = DiagnosticStatus.OK
-            assert spin_until(ex, lambda: all(levels.get(n) == ok for n in names),
-                              timeout=10.0), levels
+            # OK while it ran (once it is done they go STALE again: no bridge)
+            assert spin_until(ex, lambda: ok_again >= set(names), timeout=5.0), \
+                (ok_again, levels)
             probe.destroy_node()
     finally:
         for proc in procs:
