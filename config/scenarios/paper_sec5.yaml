@@ -13,7 +13,7 @@ thresholds_file: paper_sec5.thresholds.yaml
 modules:
   - name: m1
     link: {mass: 8.0, length: 1.0, com: 0.5, inertia: 1.0}
-    actuator: {rotor_inertia: 0.4, gear_ratio: 10,
+    actuator: {rotor_inertia: 0.4, gear_ratio: 10, brake_torque: 400,
                friction: {viscous: 1.5, coulomb: 1.0, static: 3.5, stribeck: 100.0}}
     torque_sensor: {gain: 1.0, offset: 0.0, noise_std: 0.02}
     encoder: {counts_per_rev: 1048576, velocity_filter_hz: 200.0}
@@ -23,7 +23,7 @@ modules:
     detector: {threshold: 0.01}
   - name: m2
     link: {mass: 5.0, length: 1.0, com: 0.5, inertia: 0.8}
-    actuator: {rotor_inertia: 0.2, gear_ratio: 10,
+    actuator: {rotor_inertia: 0.2, gear_ratio: 10, brake_torque: 140,
                friction: {viscous: 1.5, coulomb: 1.0, static: 3.5, stribeck: 100.0}}
     torque_sensor: {gain: 1.0, offset: 0.0, noise_std: 0.02}
     encoder: {counts_per_rev: 1048576, velocity_filter_hz: 200.0}
@@ -33,7 +33,7 @@ modules:
     detector: {threshold: 0.02}
   - name: m3
     link: {mass: 4.0, length: 1.0, com: 0.5, inertia: 0.6}
-    actuator: {rotor_inertia: 0.1, gear_ratio: 10,
+    actuator: {rotor_inertia: 0.1, gear_ratio: 10, brake_torque: 40,
                friction: {viscous: 1.5, coulomb: 1.0, static: 3.5, stribeck: 100.0}}
     torque_sensor: {gain: 1.0, offset: 0.0, noise_std: 0.02}
     encoder: {counts_per_rev: 1048576, velocity_filter_hz: 200.0}

@@ -14,7 +14,7 @@ thresholds_file: paper_sec6.thresholds.yaml
 modules:
   - name: m1
     link: {mass: 2.0, length: 0.4, com: 0.2, inertia: 0.03}
-    actuator: {rotor_inertia: 0.00025, gear_ratio: 101,
+    actuator: {rotor_inertia: 0.00025, gear_ratio: 101, brake_torque: 20,
                friction: {viscous: 0.0025, coulomb: 0.22, static: 0.12, stribeck: 0.1}}
     torque_sensor: {gain: 92.0, offset: 0.05, noise_std: 0.0005}
     encoder: {counts_per_rev: 16384, velocity_filter_hz: 200.0}

@@ -17,8 +17,14 @@ Model (paper eqs 4-8, parallel joint axes z, base first):
   sign, sat(0) = 0 (eq. 5); tau_ci the commanded rotor-side motor torque, K_tau_i in [0, 1].
 * Coupling torque at the sensor (gear output -> link): tau_Ji = Q_i - gamma_i I_mi a_i.q_dd,
   from the latest physics step; sensor output via eq. (8).
-* Brake (set_joint_locked): acts on the motor shaft, holds q_dot_i = 0; its torque passes the
-  gear, so it shows in tau_Ji like the motor torque does.
+* Brake (set_joint_locked): acts on the motor shaft; its torque passes the gear, so it shows
+  in tau_Ji like the motor torque does. A module's ``actuator.brake_torque`` > 0 makes it a
+  friction brake, the way holding brakes work: while engaged it adds that joint-side torque
+  to the Coulomb friction and to the breakaway level, so a moving joint decelerates at a
+  bounded torque and stops, and a joint at rest is held until the load exceeds friction +
+  brake. 0 is an ideal lock (q_dot_i = 0 from the next step, any torque): stopping a moving
+  joint within one physics step is an impulse that the neighbours feel through the coupling
+  (their detectors flag it), which no real brake delivers.
 
 Numerics (velocity-level time stepping, one M and one bias evaluation per step, step h):
 
@@ -91,6 +97,9 @@ class ChainPlant:
         self._ftau = [float(fr[i].stribeck) for i in range(n)]            # F_tau
         self._cap = [self._fc_joint[i] + self._fs_joint[i] for i in range(n)]  # breakaway
         self._stick_joints = [i for i in range(n) if self._cap[i] > 0.0]
+        self._fc_free = list(self._fc_joint)           # Coulomb level without the brake
+        self._cap_free = list(self._cap)
+        self._brake_torque = [float(m.actuator.brake_torque) for m in modules]
         self._lengths = [float(m.link.length) for m in modules]
         self._coms = [float(m.link.com) for m in modules]
         self._masses = [float(m.link.mass) for m in modules]
@@ -100,7 +109,8 @@ class ChainPlant:
         self._c_np = self._m_rot + 0.5 * h * np.diag(self._d_joint)
         self._c_rows = self._c_np.tolist()
         self._solve = make_solver(n, self._c_rows, self._c_np)
-        self._constrained = ConstrainedSolver(self._m_rot, self._d_joint, self._cap, h).solve
+        self._constrained_solver = ConstrainedSolver(self._m_rot, self._d_joint, self._cap, h)
+        self._constrained = self._constrained_solver.solve
 
         # State and inputs.
         self._q = q_init
@@ -172,11 +182,21 @@ class ChainPlant:
             self._load_body()
 
     def set_joint_locked(self, index: int, locked: bool) -> None:
-        """Engage/release the brake of joint `index` (holds q_dot = 0 from the next step on)."""
+        """Engage/release the brake of joint `index` from the next step on: an ideal lock
+        (q_dot = 0), or a friction brake of the module's ``brake_torque`` (see the module
+        docstring)."""
         i = joint_index(index, self.n)
         if not isinstance(locked, (bool, np.bool_)):
             raise ValueError(f"locked: must be a bool, got {locked!r}")
-        self._locked[i] = bool(locked)
+        brake = self._brake_torque[i]
+        if brake == 0.0:
+            self._locked[i] = bool(locked)
+            return
+        extra = brake if locked else 0.0
+        self._fc_joint[i] = self._fc_free[i] + extra
+        self._cap[i] = self._cap_free[i] + extra
+        self._constrained_solver.set_cap(i, self._cap[i])
+        self._stick_joints = [j for j in range(self.n) if self._cap[j] > 0.0]
 
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
@@ -315,7 +335,9 @@ class ChainPlant:
 
     @property
     def locked(self) -> list[bool]:
-        return list(self._locked)
+        """Per joint: its brake is engaged (an ideal lock or a friction brake)."""
+        return [lock or cap > free
+                for lock, cap, free in zip(self._locked, self._cap, self._cap_free, strict=True)]
 
     def read_sensors(self) -> list[SensorSample]:
         """Encoder position, drive velocity and torque-sensor output (eq. 8) per module."""

@@ -97,6 +97,10 @@ class ActuatorSpec:
                                    "joint axis); 0 = no rotor [kg m^2]", ge=0)
     gear_ratio: float = setting(REQUIRED, "gamma [-]", ge=1)
     friction: FrictionSpec = REQUIRED
+    brake_torque: float = setting(
+        0.0, "holding torque of the module's brake, joint side: a friction brake that slips "
+        "above it; 0 = an ideal lock that holds any torque and stops the joint within one "
+        "physics step [N m]", ge=0, le=1e6)
 
     def validate(self, path: str = "actuator") -> None:
         validate_group(self, path)

@@ -99,11 +99,17 @@ class ConstrainedSolver:
     def __init__(self, m_rot: np.ndarray, d_joint: list[float], cap: list[float], h: float):
         n = len(d_joint)
         self.n, self.h = n, h
-        self._d, self._cap = d_joint, cap
+        self._d, self._cap = d_joint, list(cap)
         self._stick = [i for i in range(n) if cap[i] > 0.0]
         self._m_rot, self._m_rot_rows = m_rot, m_rot.tolist()
         self._hh_d = [0.5 * h * x for x in d_joint]
         self.solve = self._solve_np if n >= _NUMPY_CONSTRAINED_FROM else self._solve_py
+
+    def set_cap(self, index: int, cap: float) -> None:
+        """Breakaway torque of joint ``index`` from now on (friction, plus a friction brake
+        while it is engaged)."""
+        self._cap[index] = cap
+        self._stick = [i for i in range(self.n) if self._cap[i] > 0.0]
 
     def _solve_py(self, mm, bias, fns, v, u, locked):
         n, h = self.n, self.h

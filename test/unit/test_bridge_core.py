@@ -579,12 +579,12 @@ def test_bridge_core_imports_no_ros_package():
     assert out.stdout.strip().splitlines()[-1] == "[]"
 
 
-def braked_interval_flags(max_gap: float) -> dict[str, list[float]]:
-    """Section V in lockstep with the modules' cores; m3 is braked for 0.3 s from t = 1 s
-    (lost: it gets no samples) and then answers again; the detections of every module.
-    (Braking a moving joint also jolts its neighbours through the coupling, and their
-    detectors see that: a known limit, see the README; here only the braked module counts.)"""
-    s = scen(2.5, events=[])
+def braked_interval_flags(max_gap: float, victim: str = "m3", at: float = 1.0,
+                          s: scenario.Scenario | None = None) -> dict[str, list[float]]:
+    """Section V in lockstep with the modules' cores; ``victim`` is braked for 0.3 s from
+    ``at`` (lost: it gets no samples) and then answers again; the detections of every
+    module."""
+    s = s or scen(2.5, events=[])
     core = make_core(s)
     cores = {}
     for name, c in zip(s.names, runner.build_cores(s), strict=True):
@@ -592,14 +592,30 @@ def braked_interval_flags(max_gap: float) -> dict[str, list[float]]:
             c.config.input, max_gap=max_gap))
         cores[name] = JointModuleCore(config, c.trajectory, c.control_period)
     while (step := core.begin_step(now=0.0)) is not None:
-        if abs(step.t - 1.0) < 0.5e-3:
-            lose(core, "m3")
-        if abs(step.t - 1.3) < 0.5e-3:
-            core.set_live("m3", True, now=0.0)
+        if abs(step.t - at) < 0.5e-3:
+            lose(core, victim)
+        if abs(step.t - at - 0.3) < 0.5e-3:
+            core.set_live(victim, True, now=0.0)
         answer(core, step, cores)
         core.finish_step()
-    assert core.counters["m3"].accepted < core.n_steps - 250      # it really was cut off
+    assert core.counters[victim].accepted < core.n_steps - 250      # it really was cut off
     return {name: list(c.detector.detections) for name, c in cores.items()}
+
+
+@pytest.mark.parametrize("victim", ["m1", "m3"])
+def test_braking_a_moving_joint_raises_no_fault_in_its_neighbours(victim):
+    """The shipped Section V modules have friction brakes (actuator.brake_torque): a lost
+    module's joint decelerates at a bounded torque, and the neighbours' detectors stay
+    quiet. With ideal locks (brake_torque 0) the one-step stop flags both neighbours."""
+    flags = braked_interval_flags(0.1, victim, at=1.0, s=scen(1.8, events=[]))
+    assert all(flags[n] == [] for n in flags), flags
+    if victim == "m3":
+        raw = scenario.load_raw(SCENARIO)
+        raw.update(duration=1.8, events=[])
+        for m in raw["modules"]:
+            m["actuator"]["brake_torque"] = 0.0
+        ideal = braked_interval_flags(0.1, victim, at=1.0, s=scenario.from_dict(raw))
+        assert ideal["m1"] != [] and ideal["m2"] != [], ideal
 
 
 def test_a_module_braked_while_cut_off_raises_no_fault_when_it_answers_again():

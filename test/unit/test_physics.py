@@ -355,6 +355,55 @@ def test_locked_joint_stays_put(plants):
     assert plant.true_state()[0][1] != q_locked
 
 
+def with_brake(hw, brake_torque):
+    return [dataclasses.replace(m, actuator=dataclasses.replace(m.actuator,
+                                                                brake_torque=brake_torque))
+            for m in hw]
+
+
+def test_a_friction_brake_stops_a_moving_joint_at_a_bounded_torque_and_holds_it(plants):
+    """brake_torque > 0: the joint decelerates over many steps (not in one), the coupling
+    torque stays near the brake torque instead of the ideal lock's impulse, and once at rest
+    the joint is held against a load below friction + brake and slips above it."""
+    brake = 150.0
+    peak = {}
+    for torque in (brake, 0.0):
+        plant = plants(with_brake(modules(3), torque), qdot0=[0.0, 2.0, 0.0])
+        plant.set_joint_locked(1, True)
+        steps_to_rest, tau_peak = None, 0.0
+        for k in range(2000):
+            plant.step()
+            _, v, tau = plant.true_state()
+            tau_peak = max(tau_peak, abs(tau[0]))
+            if v[1] == 0.0 and steps_to_rest is None:
+                steps_to_rest = k + 1
+        peak[torque] = tau_peak
+        assert plant.locked == [False, True, False]
+        if torque == 0.0:
+            assert steps_to_rest == 1                       # the ideal lock: one step
+        else:
+            assert 20 < steps_to_rest < 2000, steps_to_rest  # decelerated, then at rest
+    # the proximal neighbour's coupling torque: bounded by the brake, not an impulse
+    assert peak[brake] < 2.0 * brake < peak[0.0], peak
+    plant = plants(with_brake(modules(3), brake))
+    plant.set_joint_locked(1, True)
+    cap = GAMMA * (FRICTION.coulomb + FRICTION.static) + brake      # joint side
+    plant.apply_commands([0.0, 0.8 * cap / GAMMA, 0.0])               # below: held
+    plant.advance(500)
+    assert plant.true_state()[1][1] == 0.0
+    plant.apply_commands([0.0, 1.3 * cap / GAMMA, 0.0])               # above: it slips
+    plant.advance(50)
+    assert plant.true_state()[1][1] > 0.0
+    plant.set_joint_locked(1, False)                                  # released: free again
+    assert plant.locked == [False, False, False]
+
+
+def test_brake_torque_is_validated():
+    hw = with_brake(modules(1), -1.0)
+    with pytest.raises(ValueError, match=r"actuator.brake_torque: must be >= 0"):
+        ChainPlant(hw, gravity=False, physics_dt=1e-3)
+
+
 # ---------------------------------------------------------------------------- friction
 @pytest.mark.parametrize("h", [1e-4, 1e-3])
 def test_friction_brings_chain_to_exact_rest_without_chatter(plants, h):
