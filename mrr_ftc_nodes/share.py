@@ -4,6 +4,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from mrr_ftc_nodes import dds_profile
+
 try:
     from ament_index_python.packages import get_package_share_directory
 except ImportError:             # not a ROS install: the source tree's files are used
@@ -24,13 +26,18 @@ def package_share() -> Path:
 
 def configure_dds() -> str | None:
     """Use the project's Fast DDS profile (config/fastdds_profile.xml: 50 ms heartbeats of
-    reliable writers) unless the user set a profile file; call before the first node of the
-    process. Children started afterwards inherit it. Returns the profile in use, if any."""
+    reliable writers, UDPv4 on 127.0.0.1) unless the user set a profile file; with
+    ``MRR_DDS_ADDRESS`` set (a host of its own, :mod:`mrr_ftc_nodes.dds_profile`) the same
+    profile on that address. Call before the first node of the process. Children started
+    afterwards inherit it. Returns the profile in use, if any."""
     for name in DDS_PROFILE_VARIABLES:
         if os.environ.get(name):
             return os.environ[name]
     profile = package_share() / "config" / "fastdds_profile.xml"
     if not profile.is_file():
         return None
+    address = os.environ.get(dds_profile.ADDRESS_VARIABLE)
+    if address:
+        profile = dds_profile.write_host_profile(profile, address)
     os.environ[DDS_PROFILE_VARIABLES[0]] = str(profile)
     return str(profile)

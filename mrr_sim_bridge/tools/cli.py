@@ -11,6 +11,7 @@ install, plus the offline tools.
     mrr calibrate FILE.yaml --out FILE   detector thresholds from fault-free variants
     mrr params FILE.yaml --out FILE      joint_module params file of a scenario
     mrr demo                             the main job (see README)
+    mrr deploy DEPLOYMENT [--scenario S] one host per module in network namespaces (root)
     mrr campaign [--quick] [--out DIR]   baselines and fault-scenario campaign, report.md
 
 User errors (bad files, bad values) print one line naming the field and exit with status 2;
@@ -33,7 +34,7 @@ from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import baselines, bridge_node, calibration, campaign, runner, scenario
 from mrr_sim_bridge.scenario_files import load_scenario_raw, resolve_config
-from mrr_sim_bridge.tools import demo, ros_graph
+from mrr_sim_bridge.tools import demo, deploy, deployment, ros_graph
 
 BRIDGE_NODE = "/mrr/sim_bridge"
 
@@ -196,6 +197,25 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_deploy(args) -> int:
+    dep = deployment.load(args.deployment)
+    name = args.scenario or dep.scenario
+    if not name:
+        raise ConfigError(f"scenario: {args.deployment} names none; give --scenario")
+    raw = load_scenario_raw(name, args.set)
+    partitions = [deploy.parse_partition(p) for p in args.partition]
+    try:
+        return deploy.run_cli(dep, raw, Path(args.out), mode=args.mode, policy=args.policy,
+                              partitions=partitions, timeout=args.timeout)
+    except PermissionError as exc:
+        print(f"mrr: error: {exc}", file=sys.stderr)
+        return 2
+    except deploy.Terminated:
+        print("mrr deploy: terminated; everything it started is stopped and removed",
+              file=sys.stderr)
+        return 143
+
+
 def cmd_campaign(args) -> int:
     result = campaign.run_campaign(args.quick, Path(args.out), workers=args.workers)
     print(campaign.main_summary(result))
@@ -288,6 +308,22 @@ def build_parser() -> argparse.ArgumentParser:
                         "bridge steps on the wall clock (a live run)")
     p.add_argument("--offline", action="store_true", help="the same scenario without ROS")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("deploy", help="run a deployment: the bridge and each module on the "
+                                      "host the file says, hosts as network namespaces (root)")
+    p.add_argument("deployment", help="deployment YAML (path, or a name under "
+                                      "config/deployments)")
+    p.add_argument("--scenario", help="scenario (default: the deployment's)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. duration=5 (repeatable)")
+    p.add_argument("--mode", choices=MODES, default="lockstep")
+    p.add_argument("--policy", choices=POLICIES, default="brake")
+    p.add_argument("--partition", action="append", default=[], metavar="HOST@AT+FOR",
+                   help="set HOST's link down AT wall s after the start for FOR s "
+                        "(repeatable), e.g. j3@2+0.5")
+    p.add_argument("--out", default="results/deploy", help="output folder")
+    p.add_argument("--timeout", type=float, default=600.0, help="wall-clock limit in s")
+    p.set_defaults(func=cmd_deploy)
 
     p = sub.add_parser("campaign", help="ours vs baseline controllers and detectors on a "
                                         "seeded fault-scenario matrix; results/campaign")
