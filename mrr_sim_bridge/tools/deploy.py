@@ -117,7 +117,8 @@ class DeployRun:
             raise PermissionError(f"mrr deploy: {reason}")
         netns.remove_stale()
         hosts = {h.name: h.address for h in self.deployment.hosts}
-        self.network = netns.Network(hosts, self.deployment.subnet.prefixlen, self.tag)
+        self.network = netns.Network(hosts, self.deployment.subnet.prefixlen, self.tag,
+                                     static_arp=self.deployment.static_arp)
         try:
             self.network.__enter__()
             self.scen_file, self.params_file = write_inputs(self.scenario_raw, self.out)

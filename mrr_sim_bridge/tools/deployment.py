@@ -5,6 +5,7 @@ the hosts' addresses and how their DDS participants find each other.
     subnet: 10.231.0.0/24           # every address lies in it
     discovery: static_peers         # or subnet
     domain_id: 42                   # optional ROS_DOMAIN_ID (default: the caller's)
+    static_arp: true                # permanent ARP entries of the other hosts (default)
     hosts:
       sim: {address: 10.231.0.10, runs: [sim_bridge]}
       j1: {address: 10.231.0.11, runs: [m1]}
@@ -52,12 +53,15 @@ SCHEMA: dict[str, Any] = {
         "discovery": {"enum": list(DISCOVERY), "description": "static_peers: "
                       "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_STATIC_PEERS = the "
                       "other hosts; subnet: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET"},
+        "static_arp": {"type": "boolean", "description": "permanent ARP entries of every "
+                       "other host (default true): a link down then does not stall Fast DDS's "
+                       "blocking sends (see mrr_sim_bridge/tools/netns.py)"},
         "domain_id": {"type": "integer", "minimum": DOMAIN_RANGE[0],
                       "maximum": DOMAIN_RANGE[1], "description": "ROS_DOMAIN_ID"},
         "hosts": {
-            "type": "object", "minProperties": 2, "maxProperties": MAX_HOSTS,
+            "type": "object", "minProperties": 1, "maxProperties": MAX_HOSTS,
             "propertyNames": {"pattern": HOST_NAME},
-            "description": f"2..{MAX_HOSTS} hosts, names of 1..8 lower-case letters and "
+            "description": f"1..{MAX_HOSTS} hosts, names of 1..8 lower-case letters and "
                            "digits, starting with a letter",
             "additionalProperties": {
                 "type": "object", "additionalProperties": False,
@@ -91,6 +95,7 @@ class Deployment:
     hosts: tuple[Host, ...]
     scenario: str | None = None
     domain_id: int | None = None
+    static_arp: bool = True
 
     @property
     def bridge_host(self) -> Host:
@@ -121,11 +126,14 @@ class Deployment:
                               "each to the runs of one host")
 
     def host_environment(self, host: Host, domain_id: int) -> dict[str, str]:
-        """The ROS/DDS variables of every process on ``host``."""
+        """The ROS/DDS variables of every process on ``host``; a deployment of one host
+        keeps every process on loopback (the shipped profile, LOCALHOST), as without it."""
+        if len(self.hosts) == 1:
+            return {"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
         env = {"ROS_DOMAIN_ID": str(domain_id),
                "ROS_AUTOMATIC_DISCOVERY_RANGE": DISCOVERY[self.discovery],
                ADDRESS_VARIABLE: host.address}
-        if self.discovery == "static_peers":
+        if self.discovery == "static_peers" and len(self.hosts) > 1:
             env["ROS_STATIC_PEERS"] = ";".join(h.address for h in self.hosts if h is not host)
         return env
 
@@ -192,7 +200,7 @@ def from_dict(raw: Any, name: str = "deployment") -> Deployment:
         raise ConfigError("hosts: no host runs a module")
     return Deployment(name=name, subnet=subnet, discovery=raw.get("discovery", "static_peers"),
                       hosts=tuple(hosts), scenario=raw.get("scenario"),
-                      domain_id=raw.get("domain_id"))
+                      domain_id=raw.get("domain_id"), static_arp=raw.get("static_arp", True))
 
 
 def resolve(path: str) -> Path:

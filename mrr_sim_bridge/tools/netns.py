@@ -3,7 +3,8 @@
 :class:`Network` (a context manager) makes one namespace per host, ``mrrnet-<pid>-<host>``,
 and a switch namespace ``mrrnet-<pid>-switch`` holding a Linux bridge device ``mrrnet-br``;
 each host has one interface ``mrrnet0`` with its address, the other end of its veth pair is
-the bridge port ``mrrnet-p<i>`` in the switch. Nothing is added to the caller's namespace
+the bridge port ``mrrnet-p<i>`` in the switch, and (``static_arp``) a permanent neighbour
+entry of every other host. Nothing is added to the caller's namespace
 but the namespace names themselves, so no packet can reach any other address. A partition
 is :meth:`Network.set_link` (the host's switch port down: the cable pulled, the host's own
 interface keeps its address). Leaving the context deletes every namespace (which removes
@@ -80,10 +81,19 @@ def remove_stale() -> list[str]:
 
 class Network:
     """The namespaces and links of ``hosts`` (host name -> address), ``prefix_len`` of the
-    subnet; see the module docstring. ``names[host]`` is the host's namespace."""
+    subnet; see the module docstring. ``names[host]`` is the host's namespace.
 
-    def __init__(self, hosts: Mapping[str, str], prefix_len: int, tag: str | None = None):
+    ``static_arp``: every host gets a permanent neighbour (ARP) entry of every other host.
+    A link going down flushes the kernel's dynamic entries of that interface; packets to a
+    peer then wait in the neighbour queue, which fills the socket's send buffer, and Fast
+    DDS's blocking UDP send stalls the writing thread: measured with the bridge's link cut,
+    the bridge stalled for about 1 s and never noticed the modules lost. Permanent entries
+    (on a robot: static ARP entries, ``ip neigh replace ... nud permanent``) are not flushed."""
+
+    def __init__(self, hosts: Mapping[str, str], prefix_len: int, tag: str | None = None,
+                 static_arp: bool = True):
         self.hosts = dict(hosts)
+        self.static_arp = static_arp
         self.prefix_len = int(prefix_len)
         tag = str(os.getpid()) if tag is None else tag
         self.switch = f"{PREFIX}{tag}-{SWITCH}"
@@ -122,10 +132,27 @@ class Network:
             ip("-n", ns, "link", "set", HOST_DEVICE, "up")
             # multicast (SUBNET discovery) leaves through the host's one interface
             ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", HOST_DEVICE)
+        if self.static_arp:
+            macs = {h: ip("netns", "exec", self.names[h], "cat",
+                          f"/sys/class/net/{HOST_DEVICE}/address").stdout.strip()
+                    for h in self.hosts}
+            for host in self.hosts:
+                for other, address in self.hosts.items():
+                    if other != host:
+                        ip("-n", self.names[host], "neigh", "replace", address, "lladdr",
+                           macs[other], "dev", HOST_DEVICE, "nud", "permanent")
 
     def set_link(self, host: str, up: bool) -> None:
         """The host's switch port up or down (a partition of that host)."""
         ip("-n", self.switch, "link", "set", self.ports[host], "up" if up else "down")
+
+    def link_stats(self, host: str) -> dict[str, int]:
+        """Packet and byte counters of the host's interface (``rx_packets``, ``tx_bytes``…)."""
+        base = f"/sys/class/net/{HOST_DEVICE}/statistics"
+        keys = ("rx_packets", "tx_packets", "rx_bytes", "tx_bytes")
+        out = ip("netns", "exec", self.names[host], "cat",
+                 *(f"{base}/{k}" for k in keys)).stdout.split()
+        return dict(zip(keys, map(int, out), strict=True))
 
     def exec_prefix(self, host: str) -> list[str]:
         """Command prefix that runs a program in the host's namespace."""
