@@ -21,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+from bench_kill import _stats
 from bench_lockstep import chain_raw
 
 from mrr_sim_bridge.tools import deployment, netns
@@ -63,11 +64,7 @@ def cuts(raw, folder: Path, k: int, domain: int) -> dict:
 
 
 def spread(values) -> str:
-    values = [v for v in values if v is not None]
-    if not values:
-        return "none"
-    return (f"{1e3 * min(values):.0f} / {1e3 * statistics.median(values):.0f} / "
-            f"{1e3 * max(values):.0f} ms (min / median / max of {len(values)})")
+    return _stats(values, 1e3) + " ms"
 
 
 def main() -> int:

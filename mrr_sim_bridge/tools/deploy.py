@@ -27,7 +27,6 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,12 +35,13 @@ from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import DDS_PROFILE_VARIABLES
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.tools import netns
-from mrr_sim_bridge.tools.demo import bridge_command, write_inputs
+from mrr_sim_bridge.tools.demo import bridge_command, module_command, write_inputs
 from mrr_sim_bridge.tools.deployment import BRIDGE, Deployment
 
 STARTED = "starting with live modules"        # the bridge's log line when stepping starts
 STOP_WAIT_S = 5.0
 PR_SET_PDEATHSIG = 1
+STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
 
 
 class Terminated(Exception):
@@ -64,15 +64,6 @@ def termination_as_exception():
 
 def _die_with_parent() -> None:           # runs in the child between fork and exec
     ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-
-
-def module_command(name: str, params_file: Path, state_dir: Path) -> list[str]:
-    """A joint_module process with its own state file and fault-event log (its host's)."""
-    return [sys.executable, "-m", "mrr_ftc_nodes.joint_module_node", "--ros-args",
-            "-p", f"module:={name}", "--params-file", str(params_file),
-            "-p", "use_sim_time:=true",
-            "-p", f"state_file:={state_dir / f'{name}.state.json'}",
-            "-p", f"event_log:={state_dir / f'{name}.events.jsonl'}"]
 
 
 @dataclass
@@ -138,7 +129,15 @@ class DeployRun:
         self.close()
 
     def close(self) -> None:
-        """Stop every process started (by PID), then delete the namespaces; idempotent."""
+        """Stop every process started (by PID), then delete the namespaces; idempotent.
+        Ctrl-C and SIGTERM wait meanwhile (a second one does not cut the tear-down short)."""
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        try:
+            self._close()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+    def _close(self) -> None:
         for proc in self.procs.values():
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
@@ -237,12 +236,14 @@ class DeployRun:
         return now
 
     def fault_events(self) -> dict[str, list[dict]]:
-        """Each module's fault-event log (raised/cleared), as written on its host."""
-        out = {}
-        for module, host in self.deployment.modules.items():
-            log = self.state / host.name / f"{module}.events.jsonl"
-            lines = log.read_text().splitlines() if log.is_file() else []
-            out[module] = [json.loads(x) for x in lines if x.strip()]
+        """Each module's fault events (raised/cleared), from the event log of its host."""
+        out = {m: [] for m in self.deployment.modules}
+        for host in self.deployment.hosts:
+            log = self.state / host.name / "fault_events.jsonl"
+            for line in (log.read_text().splitlines() if log.is_file() else []):
+                if line.strip():
+                    event = json.loads(line)
+                    out.setdefault(event["module"], []).append(event)
         return out
 
 
