@@ -9,8 +9,10 @@ seeing it live again.
 the kernel's loopback path, as in every other benchmark); "across": one namespace per module
 and one for the bridge on a Linux bridge device, UDP between them. Both are run alternately
 ``--repeats`` times. The cuts: ``--cuts`` partitions of ``j3`` (0.5 s each, 1.5 s apart) in
-one lockstep run of Section V with the brake policy. Prints figures; asserts nothing. The
-machine is shared: figures vary between runs, compare the ratio of the same run.
+one lockstep run of Section V with the brake policy. The discovery settings (static peers,
+subnet multicast): wall time from starting the processes until the bridge steps. Prints
+figures; asserts nothing. The machine is shared: figures vary between runs, compare the
+ratio of the same run.
 """
 from __future__ import annotations
 
@@ -30,7 +32,7 @@ from mrr_sim_bridge.tools.deploy import DeployRun, partition_report
 SUBNET = "10.231.0.0/24"
 
 
-def layout(n: int, across: bool) -> deployment.Deployment:
+def layout(n: int, across: bool, discovery: str = "static_peers") -> deployment.Deployment:
     """The bridge on host ``sim``; modules m1..mn on hosts j1..jn, or all on ``sim``."""
     hosts = {"sim": {"address": "10.231.0.10", "runs": ["sim_bridge"]}}
     for i in range(1, n + 1):
@@ -38,14 +40,17 @@ def layout(n: int, across: bool) -> deployment.Deployment:
             hosts[f"j{i}"] = {"address": f"10.231.0.{10 + i}", "runs": [f"m{i}"]}
         else:
             hosts["sim"]["runs"].append(f"m{i}")
-    raw = {"subnet": SUBNET, "discovery": "static_peers", "hosts": hosts}
+    raw = {"subnet": SUBNET, "discovery": discovery, "hosts": hosts}
     return deployment.from_dict(raw, f"{'across' if across else 'one_host'}_{n}")
 
 
-def steps_per_s(dep, raw, folder: Path, domain: int) -> float:
+def steps_per_s(dep, raw, folder: Path, domain: int) -> tuple[float, float]:
+    """Lockstep steps/s of the run, and the wall time from starting the processes until
+    the bridge stepped (start-up and discovery of every module)."""
+    t0 = time.time()
     with DeployRun(dep, raw, folder, domain_id=domain) as run:
-        run.wait_started()
-        return run.wait_done(600.0)["steps_per_s"]
+        started = run.wait_started() - t0
+        return run.wait_done(600.0)["steps_per_s"], started
 
 
 def cuts(raw, folder: Path, k: int, domain: int) -> dict:
@@ -89,12 +94,19 @@ def main() -> int:
             rates = {False: [], True: []}
             for _ in range(args.repeats):
                 for across in (False, True):
-                    rates[across].append(steps_per_s(layout(n, across), raw, folder, domain))
+                    rates[across].append(steps_per_s(layout(n, across), raw, folder,
+                                                     domain)[0])
             one, many = statistics.median(rates[False]), statistics.median(rates[True])
             print(f"{n} modules, lockstep 1 kHz, {args.seconds:g} simulated s: one host "
                   f"{', '.join(f'{r:.0f}' for r in rates[False])} steps/s; across hosts "
                   f"{', '.join(f'{r:.0f}' for r in rates[True])} steps/s; ratio of the "
                   f"medians {many / one:.2f} (goal >= 0.70)")
+        raw = chain_raw(3, 1.0, 1000.0)
+        for discovery in deployment.DISCOVERY:
+            starts = [steps_per_s(layout(3, True, discovery), raw, folder, domain)[1]
+                      for _ in range(args.repeats)]
+            print(f"discovery {discovery}: processes started -> bridge stepping with 3 "
+                  f"modules on 3 hosts: {', '.join(f'{s:.2f}' for s in starts)} s")
         if args.cuts:
             raw = chain_raw(3, 2.0 + 1.5 * args.cuts * 1.5, 1000.0)
             report = cuts(raw, folder, args.cuts, domain)
