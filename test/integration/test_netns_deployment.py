@@ -58,11 +58,13 @@ def sec5(duration: float, events: list, **fields) -> dict:
     return raw
 
 
-def ours() -> tuple[set[str], set[str]]:
-    """Our namespaces and the links of this namespace named like ours."""
+def ours(pid: int | None = None) -> tuple[set[str], set[str]]:
+    """The namespaces of the deployments of process ``pid`` (default: this one), and the
+    links of this namespace named like ours (a deployment makes none here)."""
     links = subprocess.run(["ip", "-o", "link", "show"], capture_output=True, text=True).stdout
     names = {line.split(":")[1].strip().split("@")[0] for line in links.splitlines()}
-    return ({n for n in netns.namespaces() if n.startswith(netns.PREFIX)},
+    tag = f"{netns.PREFIX}{os.getpid() if pid is None else pid}-"
+    return ({n for n in netns.namespaces() if n.startswith(tag)},
             {n for n in names if n.startswith(netns.PREFIX)})
 
 
@@ -170,12 +172,12 @@ def test_the_bridge_cut_off_stops_every_joint_and_all_come_back(sec5_hosts, tmp_
 
 
 def test_sigterm_of_mrr_deploy_leaves_nothing_behind(tmp_path):
-    before = ours()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_for(97)))
     proc = subprocess.Popen(
         [sys.executable, "-m", "mrr_sim_bridge.tools.cli", "deploy", str(DEPLOYMENT),
          "--set", "duration=60", "--out", str(tmp_path)],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    before = (set(), ours()[1])          # the child's namespaces cannot exist yet
     try:
         lines = []
         for line in proc.stdout:                # until the bridge steps
@@ -183,9 +185,9 @@ def test_sigterm_of_mrr_deploy_leaves_nothing_behind(tmp_path):
             if "sim_bridge stepping" in line:
                 break
         assert proc.poll() is None, "".join(lines)
-        during, _ = ours()
-        assert len(during - before[0]) == 5, during      # switch + 4 hosts
-        pids = [int(p) for ns in during - before[0]
+        during, _ = ours(proc.pid)
+        assert len(during) == 5, during                   # switch + 4 hosts
+        pids = [int(p) for ns in during
                 for p in netns.ip("netns", "pids", ns).stdout.split()]
         assert len(pids) >= 4
         proc.send_signal(signal.SIGTERM)
@@ -196,6 +198,6 @@ def test_sigterm_of_mrr_deploy_leaves_nothing_behind(tmp_path):
             proc.wait()
     assert proc.returncode == 143, "".join(lines) + out
     assert "terminated" in out
-    assert ours() == before
+    assert ours(proc.pid) == before
     alive = [p for p in pids if os.path.exists(f"/proc/{p}")]
     assert alive == [], f"processes left running: {alive}"
