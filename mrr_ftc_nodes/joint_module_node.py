@@ -76,7 +76,9 @@ class JointModuleNode(Node):
         self.resumed = False
         ros_params.declare(self, [MODULE_SPEC], describe_allowed=False,
                            defaults={"module": module})
-        self.setup = build_node_setup(ros_params.declare(self, SPECS))
+        values = ros_params.declare(self, SPECS)
+        ros_params.refuse_undeclared(self)       # a typo must not leave a default in place
+        self.setup = build_node_setup(values)
         self.core = self._core_of(self.setup)
         self._config_warned = False
         self._log_warnings()
@@ -344,8 +346,11 @@ def _module_from_args(context) -> str:
 
 
 def main(args: list[str] | None = None) -> int:
-    return node_main.run(protocol.MODULE_NODE, lambda: JointModuleNode(
-        _module_from_args(rclpy.get_default_context())), args)
+    def module() -> str:
+        return _module_from_args(rclpy.get_default_context())
+
+    return node_main.run(protocol.MODULE_NODE, lambda: JointModuleNode(module()), args,
+                         fqn=lambda: f"{protocol.namespace(module())}/{protocol.MODULE_NODE}")
 
 
 if __name__ == "__main__":

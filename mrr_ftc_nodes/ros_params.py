@@ -10,6 +10,9 @@ The one bridge between :mod:`mrr_ftc_nodes.core.schema` and rclpy, for every nod
   ``additional_constraints``;
 * :func:`declare`: declares each spec, checks the value the node starts with against the
   schema, and returns ``{name: value}``; a refused value is a ConfigError naming the parameter;
+* :func:`refuse_undeclared`: after the declarations, a parameter given to the node (params
+  file, ``--ros-args -p``, ``parameter_overrides``) that it did not declare is a ConfigError
+  with the closest declared name;
 * :func:`current`: the node's values of some parameters (arrays as tuples);
 * :func:`add_on_set_check`: an on-set callback that checks every changed parameter against
   its spec and then hands the changes to a node's own check, returning the reason of the
@@ -34,7 +37,13 @@ from rclpy.exceptions import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from mrr_ftc_nodes.core.schema import ConfigError, ParamSpec, check_value, range_text
+from mrr_ftc_nodes.core.schema import (
+    ConfigError,
+    ParamSpec,
+    check_value,
+    range_text,
+    refuse_unknown,
+)
 
 _BIG = 1e300            # the open end of a one-sided float range
 _BIG_INT = 2**62
@@ -99,6 +108,15 @@ def declare(node: Node, specs: Iterable[ParamSpec], *, describe_allowed: bool = 
         value = current(node, [spec.name])[spec.name]
         out[spec.name] = check_value(spec.name, value, spec.kind, spec.meta)
     return out
+
+
+def refuse_undeclared(node: Node) -> None:
+    """Refuse the overrides this node got for parameters it does not declare. rclpy keeps
+    every override meant for the node (its fully qualified name or a wildcard section of a
+    params file, ``-p`` arguments, ``parameter_overrides``) in ``_parameter_overrides``, and
+    ignores those never declared; call once every parameter is declared."""
+    refuse_unknown(node._parameter_overrides, node._parameters,
+                   node.get_fully_qualified_name())
 
 
 def current(node: Node, names: Iterable[str]) -> dict[str, Any]:

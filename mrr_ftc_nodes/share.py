@@ -1,7 +1,18 @@
-"""Where the package's shared files are: share/mrr_ftc of the install, or the source tree."""
+"""Where the package's shared files are, and names of config files looked up there.
+
+* :func:`package_share`: ``share/mrr_ftc`` of the install -- through the ament index when
+  ``AMENT_PREFIX_PATH`` is set (a sourced ROS workspace), else ``share/mrr_ftc`` of the prefix
+  this package is installed in, or of ``sys.prefix`` (an activated venv alone sets no
+  ``AMENT_PREFIX_PATH``), else the source tree;
+* :func:`find_config`: a path as given, else a file under ``config/<folder>/`` of the share
+  (``paper_sec5`` -> ``config/params/paper_sec5.yaml`` for a params file); the error names the
+  folder it looked in;
+* :func:`configure_dds`: the project's Fast DDS profile for the process.
+"""
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 try:
@@ -9,17 +20,41 @@ try:
 except ImportError:             # not a ROS install: the source tree's files are used
     get_package_share_directory = None
 
+from mrr_ftc_nodes.core.schema import ConfigError
+
+PACKAGE = "mrr_ftc"
 DDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+SOURCE_TREE = Path(__file__).resolve().parent.parent
 
 
 def package_share() -> Path:
     """share/mrr_ftc of the installed package, or the source tree when run from it."""
-    if get_package_share_directory is not None:
+    if get_package_share_directory is not None and os.environ.get("AMENT_PREFIX_PATH"):
         try:
-            return Path(get_package_share_directory("mrr_ftc"))
+            return Path(get_package_share_directory(PACKAGE))
         except (LookupError, OSError, ValueError):
             pass
-    return Path(__file__).resolve().parent.parent
+    here = Path(__file__).resolve().parents     # <prefix>/lib/pythonX.Y/site-packages/<pkg>/
+    for prefix in ((here[4],) if len(here) > 4 else ()) + (Path(sys.prefix),):
+        share = prefix / "share" / PACKAGE
+        if (share / "package.xml").is_file():
+            return share
+    return SOURCE_TREE
+
+
+def find_config(path: str | Path, folder: str) -> Path:
+    """``path`` if it is a file, else the file of that name (``.yaml`` optional) under the
+    share's ``config/`` or ``config/<folder>/``; ConfigError naming where it looked."""
+    p = Path(path)
+    if p.is_file():
+        return p
+    config = package_share() / "config"
+    name = str(path)
+    for candidate in (config / name, config / folder / name, config / folder / f"{name}.yaml"):
+        if candidate.is_file():
+            return candidate
+    raise ConfigError(f"{path}: no such file (also looked for {name} and {name}.yaml in "
+                      f"{config / folder})")
 
 
 def configure_dds() -> str | None:

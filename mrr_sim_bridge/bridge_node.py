@@ -66,6 +66,7 @@ from mrr_sim_bridge.bridge_params import (
 from mrr_sim_bridge.bridge_records import Phase, StepSamples
 from mrr_sim_bridge.closed_loop import EVENT_TOL_S
 from mrr_sim_bridge.live_set import LiveSet
+from mrr_sim_bridge.scenario_files import resolve_config
 
 NODE_NAME = "sim_bridge"
 NAMESPACE = protocol.NAMESPACE_ROOT
@@ -186,13 +187,14 @@ class BridgeNode(Node):
         values = ros_params.declare(self, [s for s in PARAMETERS if s.name != wait],
                                     describe_allowed=False)
         if scenario is None and not values["scenario"]:
-            raise ConfigError("scenario: parameter required (path of a scenario YAML), e.g. "
-                              "--ros-args -p scenario:=config/scenarios/paper_sec5.yaml")
-        if scenario is None:
-            scenario = scenario_mod.load(values["scenario"])
+            raise ConfigError("scenario: parameter required (path of a scenario YAML or a name "
+                              "under config/scenarios), e.g. --ros-args -p scenario:=paper_sec5")
+        if scenario is None:         # a path, or a name under config/scenarios as mrr bridge
+            scenario = scenario_mod.load(resolve_config(values["scenario"]))
         ros_params.declare(self, runtime_parameters(scenario), describe_allowed=False)
         values |= ros_params.declare(self, [s for s in PARAMETERS if s.name == wait],
                                      describe_allowed=False, defaults={wait: scenario.names})
+        ros_params.refuse_undeclared(self)
         config = build_group(BridgeConfig, unflatten(values), "")
         config.check_modules(scenario.names)
         return scenario, config
@@ -518,7 +520,7 @@ class BridgeNode(Node):
 
 def main(args=None) -> int:
     """``python -m mrr_sim_bridge.bridge_node --ros-args -p scenario:=FILE``."""
-    return node_main.run(NODE_NAME, BridgeNode, args,
+    return node_main.run(NODE_NAME, BridgeNode, args, fqn=lambda: f"{NAMESPACE}/{NODE_NAME}",
                          done=lambda node: node.done and node.exit_on_done)
 
 

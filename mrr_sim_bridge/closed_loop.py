@@ -19,6 +19,7 @@ runner, baselines); the bridge drives the same pieces from its message callbacks
 """
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Iterable, Sequence
 from typing import Protocol
 
@@ -150,7 +151,8 @@ def run(scenario: Scenario, control: Control, *,
     plant = build_plant(scenario)
     changes = ChainChanges(plant, scenario.names)
     events = EventQueue(scenario.events)
-    bar = (tqdm(total=grid.n_steps, desc=progress, unit="step", mininterval=0.5, leave=False)
+    bar = (tqdm(total=grid.n_steps, desc=progress, unit="step", mininterval=0.5, leave=False,
+                disable=not sys.stderr.isatty())      # no '\r' frames in a log file
            if progress is not None else None)
     try:
         for k in range(grid.n_steps):

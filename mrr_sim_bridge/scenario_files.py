@@ -2,7 +2,7 @@
 overrides applied.
 
 * :func:`resolve_config`: a path as given, else a file under the package's ``config/``
-  (``paper_sec5``, ``scenarios/paper_sec5.yaml``, ``params/paper_sec5.yaml``);
+  (``paper_sec5``, ``scenarios/paper_sec5.yaml``; params files under ``config/params/``);
 * :func:`apply_overrides`: ``--set key=value`` assignments on a scenario mapping;
 * :func:`load_scenario_raw`: both, plus a ``thresholds_file`` given relative.
 
@@ -15,22 +15,14 @@ from pathlib import Path
 import yaml
 
 from mrr_ftc_nodes.core.params import ConfigError
-from mrr_ftc_nodes.share import package_share
+from mrr_ftc_nodes.share import find_config
 from mrr_sim_bridge import scenario
 
 
-def resolve_config(path: str) -> Path:
+def resolve_config(path: str, folder: str = "scenarios") -> Path:
     """A path as given, else relative to the package's config/ (``scenarios/paper_sec5.yaml``
-    or just ``paper_sec5``)."""
-    p = Path(path)
-    if p.exists():
-        return p
-    share = package_share() / "config"
-    for candidate in (share / path, share / "scenarios" / path,
-                      share / "scenarios" / f"{path}.yaml"):
-        if candidate.exists():
-            return candidate
-    raise ConfigError(f"{path}: no such file (also looked in {share}/scenarios)")
+    or just ``paper_sec5``; ``folder="params"`` for a params file)."""
+    return find_config(path, folder)
 
 
 def apply_overrides(raw: dict, assignments: list[str]) -> dict:

@@ -8,6 +8,7 @@ definition
 * :func:`json_schema_of` builds the JSON Schema of the group (scenario files),
 * :func:`parameter_specs` lists its :class:`ParamSpec` entries, one per ROS parameter (dotted
   names for nested groups),
+* :func:`refuse_unknown` refuses a name that is no setting, with the closest one,
 * :func:`build_group` turns a nested mapping (scenario block, parameters) into a validated
   instance and :func:`validate_group` checks an instance built in code; both raise
   :class:`ConfigError` naming the field and its rule.
@@ -18,12 +19,13 @@ several of its fields; both builders call it. Nothing here imports ROS.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import functools
 import math
 import numbers
 import re
 import typing
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import MISSING, field
 from typing import Any, NamedTuple
 
@@ -133,6 +135,21 @@ def parameter_specs(cls, prefix: str = "") -> Iterator[ParamSpec]:
             yield from parameter_specs(sub, f"{prefix}{f.name}.")
         else:
             yield ParamSpec(f"{prefix}{f.name}", f.default, {**f.metadata, "kind": kind})
+
+
+def refuse_unknown(given: Iterable[str], known: Iterable[str], where: str) -> None:
+    """ConfigError naming each of ``given`` that is not in ``known`` and the closest known
+    name (a typo in a params file must not leave the setting at its default unnoticed)."""
+    known = sorted(known)
+    unknown = sorted(set(given) - set(known))
+    if not unknown:
+        return
+    parts = []
+    for name in unknown:
+        close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+        parts.append(f"{name}: not a parameter of {where}" + (
+            f" (did you mean `{close[0]}`?)" if close else ""))
+    raise ConfigError("; ".join(parts))
 
 
 def range_text(meta: Mapping[str, Any], default=None) -> str:

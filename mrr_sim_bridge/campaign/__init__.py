@@ -47,6 +47,7 @@ Jobs run in a ``ProcessPoolExecutor`` (2 workers by default), with a tqdm bar.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -148,7 +149,7 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
         from tqdm import tqdm  # noqa: PLC0415 (tqdm: loaded only for a progress bar)
 
         bar = tqdm(total=len(cal_specs) + len(eval_plan), desc="campaign", unit="run",
-                   mininterval=0.5)
+                   mininterval=0.5, disable=not sys.stderr.isatty())   # a TTY only
     try:
         cal_results = run_pool(cal_specs, workers, bar)
         thresholds: dict = {}

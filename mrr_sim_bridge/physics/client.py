@@ -9,15 +9,16 @@ gravity=False: horizontal plane, gravity=True: vertical plane, gravity (0, -GRAV
 from __future__ import annotations
 
 import os
-import sys
 import tempfile
 from collections.abc import Sequence
 
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
-
 from .hardware import ModuleHardware
+from .muted_output import STDERR, muted
 from .urdf import build_urdf
+
+with muted(STDERR):                  # its build-time banner
+    import pybullet
+    from pybullet_utils.bullet_client import BulletClient
 
 __all__ = ["GRAVITY", "ChainWorld", "disconnect", "load_chain", "new_world", "quiet_client"]
 
@@ -28,15 +29,8 @@ MAX_BODIES = 8  # payload variants kept loaded before the pybullet client is reb
 def quiet_client() -> BulletClient:
     """A DIRECT client; pybullet's C code prints 'argv[0]=' on stdout when it connects, which
     would garble the CLI's and the nodes' output, so stdout is muted at the fd level."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        with open(os.devnull, "wb") as null:
-            os.dup2(null.fileno(), 1)
-            return BulletClient(connection_mode=pybullet.DIRECT)
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+    with muted():
+        return BulletClient(connection_mode=pybullet.DIRECT)
 
 
 def new_world(gravity: bool) -> BulletClient:

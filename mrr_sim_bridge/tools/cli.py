@@ -93,7 +93,7 @@ def cmd_params(args) -> int:
 def cmd_module(args, ros_args) -> int:
     argv = ["--ros-args", "-p", f"module:={args.name}"]
     if args.params_file:
-        argv += ["--params-file", str(resolve_config(args.params_file))]
+        argv += ["--params-file", str(resolve_config(args.params_file, "params"))]
     if args.sim_time:
         argv += ["-p", "use_sim_time:=true"]
     return joint_module_node.main(argv + ros_args)
