@@ -8,7 +8,11 @@ Started once per module, in the namespace ``/mrr/<module>``::
 
 It subscribes only to its own ``encoder`` and ``torque`` (and ``/clock``), and publishes
 ``command`` (stamped with the measurement it answers), ``fault`` (latched, on change and as a
-heartbeat), ``residual`` (every ``record_period``) and ``/diagnostics``.
+heartbeat), ``residual`` (every ``record_period``) and ``/diagnostics``. Its service
+``~/reset_fault`` (``std_srvs/Trigger``, ``mrr reset <m>``) acknowledges a latched fault as
+the core's rule allows (refused, with the reason, while the residual is above the threshold);
+an accepted reset goes to the event log and the state file before the cleared flag is
+published.
 
 The per-step path takes and publishes CDR bytes (:mod:`mrr_ftc_nodes.cdr`; on the wire they
 are ordinary ``sensor_msgs/JointState`` and ``geometry_msgs/WrenchStamped``) in a
@@ -40,6 +44,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
 
 from mrr_ftc_nodes import cdr, node_main, protocol, ros_params
 from mrr_ftc_nodes.core import params
@@ -125,6 +130,7 @@ class JointModuleNode(Node):
                                               autostart=False)
         if self._state_file:
             self.create_timer(node.state_period, self._save_state, clock=steady)
+        self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)   # executor-served
         self._publish_fault(force=True)
         self.get_logger().info(f"module {module}: ready, threshold "
                                f"{self.core.detector.threshold:g} rad/s")
@@ -237,7 +243,8 @@ class JointModuleNode(Node):
                                    f"{self.core.detector.threshold:g}")
         if self.core.detector.fault != self._fault_published:
             # on disk first, then announced: a kill right after the announcement keeps it
-            self._log_event(t, out)
+            self._log_event("fault_raised" if self.core.detector.fault else "fault_cleared", t,
+                            out.residual)
             self._save_state()
             self._publish_fault()
             self._publish_diagnostics()
@@ -296,15 +303,30 @@ class JointModuleNode(Node):
         if self._state_file:
             write_state(self._state_file, {"module": self.module, **self.core.snapshot()})
 
-    def _log_event(self, t: float, out) -> None:
+    def _log_event(self, event: str, t: float | None, residual: float | None) -> None:
         if self._event_log is None:
             return
         core = self.core
         self._event_log.append({
-            "module": self.module, "event": "fault_raised" if core.detector.fault
-            else "fault_cleared", "t": t, "wall_time": time.time(),
-            "residual": out.residual,
+            "module": self.module, "event": event, "t": t, "wall_time": time.time(),
+            "residual": residual,
             "threshold": core.detector.threshold, "k_hat": core.health.k_hat})
+
+    def _on_reset_fault(self, _request: Trigger.Request,
+                        response: Trigger.Response) -> Trigger.Response:
+        """``~/reset_fault``: acknowledge a latched fault, as the core's rule allows; an
+        accepted reset is logged and saved before the cleared flag is announced."""
+        was_latched = self.core.detector.fault
+        response.success, response.message = self.core.reset_fault()
+        if response.success and was_latched:
+            self.get_logger().warn(f"reset_fault: {response.message}")
+            self._log_event("fault_reset", self.core.last_time, self.core.detector.residual)
+            self._save_state()
+            self._publish_fault()
+            self._publish_diagnostics()
+        else:
+            self.get_logger().info(f"reset_fault: {response.message}")
+        return response
 
     # --- reports ----------------------------------------------------------------------
     def _publish_fault(self, force: bool = False) -> bool:

@@ -125,6 +125,19 @@ class JointModuleCore:
         return ModuleOutput(0.0, self._residual, self.detector.fault, False,
                             self.health.k_hat, math.nan, math.nan, INVALID_INPUT, reason)
 
+    def reset_fault(self) -> tuple[bool, str]:
+        """Acknowledge a latched fault (the detector's rule); ``(accepted, message)``, the
+        message saying what was done or why it was refused."""
+        det = self.detector
+        if not det.fault:
+            return True, "no fault latched: nothing to reset"
+        reason = det.acknowledge(self._t_prev)
+        if reason:
+            return False, f"reset refused: {reason}"
+        when = "" if self._t_prev is None else f" at t = {self._t_prev:.3f} s"
+        return True, (f"fault reset{when} (|e| = {abs(det.residual):.4g} rad/s <= threshold "
+                      f"{det.threshold:g} rad/s)")
+
     def mark_stale(self) -> None:
         """No measurement for ``input.timeout``: reported STALE until the next sample; the
         observer restarts from that sample's velocity (the caller commands zero meanwhile)."""

@@ -7,6 +7,7 @@ install, plus the offline tools.
     mrr node list
     mrr fault MODULE K                   set a module's actuator effectiveness in the bridge
     mrr payload KG                       set the tip payload in the bridge
+    mrr reset MODULE                     acknowledge a module's latched fault
     mrr scenario FILE.yaml --out DIR     run a scenario offline (no ROS), write results
     mrr calibrate FILE.yaml --out FILE   detector thresholds from fault-free variants
     mrr params FILE.yaml --out FILE      joint_module params file of a scenario
@@ -27,8 +28,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from mrr_ftc_nodes import joint_module_node
-from mrr_ftc_nodes.core.names import MODES, POLICIES
+from mrr_ftc_nodes import joint_module_node, protocol
+from mrr_ftc_nodes.core.names import MODES, MODULE_NAME, POLICIES
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import baselines, bridge_node, calibration, campaign, runner, scenario
@@ -90,8 +91,16 @@ def cmd_params(args) -> int:
     return 0
 
 
+MODULE_STATE_DIR = "results/modules/{name}"     # mrr module's default per-module folder
+STATE_FILE, EVENT_LOG = "state.json", "fault_events.jsonl"
+
+
 def cmd_module(args, ros_args) -> int:
     argv = ["--ros-args", "-p", f"module:={args.name}"]
+    if not args.no_state:        # a restarted module resumes: the state is on by default
+        folder = Path(args.state_dir or MODULE_STATE_DIR.format(name=args.name)).resolve()
+        argv += ["-p", f"state_file:={folder / STATE_FILE}",
+                 "-p", f"event_log:={folder / EVENT_LOG}"]
     if args.params_file:
         argv += ["--params-file", str(resolve_config(args.params_file, "params"))]
     if args.sim_time:
@@ -174,6 +183,20 @@ def cmd_payload(args, _ros_args) -> int:
     return _set_bridge({"payload_mass": float(args.mass)})
 
 
+def cmd_reset(args, _ros_args) -> int:
+    if not MODULE_NAME.match(args.module):
+        raise ConfigError(f"module: must match {MODULE_NAME.pattern}, got {args.module!r}")
+    service = f"{protocol.namespace(args.module)}/{protocol.MODULE_NODE}/reset_fault"
+
+    def run(node):
+        response = ros_graph.trigger(node, service, timeout=args.wait)
+        print(f"{args.module}: {response.message}",
+              file=sys.stdout if response.success else sys.stderr)
+        return 0 if response.success else 2
+
+    return _with_node(run)
+
+
 def cmd_demo(args) -> int:
     if args.offline:
         ns = argparse.Namespace(file="paper_sec5", out=args.out, set=[], quiet=False,
@@ -235,10 +258,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
     p.set_defaults(func=cmd_calibrate)
 
-    p = sub.add_parser("module", help="run one joint_module node")
+    p = sub.add_parser(
+        "module", help="run one joint_module node",
+        description="Run one joint_module node (ros2 run mrr_ftc joint_module). Its state "
+        f"snapshot (estimates, latched flag) goes to {MODULE_STATE_DIR}/{STATE_FILE} and "
+        f"its fault-event log to {MODULE_STATE_DIR}/{EVENT_LOG}; started again with the "
+        "same folder, the module resumes from the snapshot. Any node parameter can follow "
+        "--ros-args (-p name:=value); a name the node does not declare is refused.",
+        epilog="example: mrr module m2 --params-file paper_sec5 --ros-args -p "
+               "record_period:=0.01")
     p.add_argument("name", help="module name, e.g. m2 (node /mrr/m2/joint_module)")
-    p.add_argument("--params-file", help="ROS params file (path or name under config/)")
+    p.add_argument("--params-file", help="ROS params file: a path, or a name under "
+                                         "config/params (e.g. paper_sec5)")
     p.add_argument("--sim-time", action="store_true", help="use_sim_time:=true")
+    p.add_argument("--state-dir", metavar="DIR",
+                   help=f"folder of the state file and the fault-event log (default "
+                        f"{MODULE_STATE_DIR}, relative to the working folder)")
+    p.add_argument("--no-state", action="store_true",
+                   help="no state file and no event log: a restart starts afresh")
     p.set_defaults(func=cmd_module, ros=True)
 
     p = sub.add_parser("bridge", help="run the sim_bridge node")
@@ -269,6 +306,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("payload", help="set the tip payload in the bridge")
     p.add_argument("mass", type=float, help="kg")
     p.set_defaults(func=cmd_payload, ros=True)
+
+    p = sub.add_parser("reset", help="acknowledge a module's latched fault (its ~/reset_fault "
+                                     "service)",
+                       description="Clear the latched fault flag of a running module: logged "
+                       "in its fault-event log and state file. Refused (exit status 2, with "
+                       "the reason) while its residual is above the threshold.")
+    p.add_argument("module", help="module name, e.g. m1")
+    p.add_argument("--wait", type=float, default=10.0,
+                   help="how long to wait for the service in s (default 10)")
+    p.set_defaults(func=cmd_reset, ros=True)
 
     p = sub.add_parser("params", help="write the joint_module params file of a scenario")
     scenario_args(p)

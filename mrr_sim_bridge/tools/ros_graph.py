@@ -6,7 +6,8 @@
 * :func:`echo` subscribes with QoS matched to the publishers (a latched ``fault`` topic is
   read transient-local, as ``ros2 topic echo`` does), so a late echo shows the current flag;
 * :func:`topic_list`, :func:`node_list` wait a discovery period, then list the graph;
-* :func:`set_parameters` calls a node's ``set_parameters`` service (``mrr fault``).
+* :func:`set_parameters` calls a node's ``set_parameters`` service (``mrr fault``);
+* :func:`trigger` calls a ``std_srvs/Trigger`` service (``mrr reset``).
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
 
 DISCOVERY_S = 1.5
 
@@ -159,3 +161,16 @@ def set_parameters(node: Node, target: str, values: dict, timeout: float = 10.0)
     if not future.done():
         raise TimeoutError(f"{target}: set_parameters did not answer within {timeout:g} s")
     return future.result().results
+
+
+def trigger(node: Node, service: str, timeout: float = 10.0) -> Trigger.Response:
+    """Call the ``std_srvs/Trigger`` service ``service``; its response."""
+    client = node.create_client(Trigger, service)
+    if not client.wait_for_service(timeout_sec=timeout):
+        raise LookupError(f"{service}: no such service within {timeout:g} s (is the node "
+                          "running?)")
+    future = client.call_async(Trigger.Request())
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    if not future.done():
+        raise TimeoutError(f"{service} did not answer within {timeout:g} s")
+    return future.result()

@@ -47,3 +47,26 @@ def test_confirm_samples_needs_consecutive_exceedances():
 def test_negative_residual_counts_by_magnitude():
     det = FaultDetector(DetectorConfig(threshold=0.1, arm_delay=0.0))
     assert feed(det, [-0.2]) == [True]
+
+
+def test_acknowledge_is_refused_while_the_residual_is_above_the_threshold():
+    det = FaultDetector(DetectorConfig(threshold=0.1, arm_delay=0.0))
+    feed(det, [0.0, 0.5])
+    assert det.fault
+    assert "|e| = 0.5 rad/s is still above the threshold 0.1" in det.acknowledge(0.001)
+    assert det.fault and det.resets == []
+    det.update(0.002, -0.1)                  # at the threshold: not above it
+    assert det.acknowledge(0.002) == "" and not det.fault and det.resets == [0.002]
+    assert det.acknowledge(0.002) == "" and det.resets == [0.002]   # nothing latched
+
+
+def test_acknowledge_needs_a_residual_after_a_resume_and_resets_survive_a_restart():
+    det = FaultDetector(DetectorConfig(threshold=0.1, arm_delay=0.0))
+    feed(det, [0.5, 0.0])
+    assert det.acknowledge(0.001) == ""
+    feed(det, [0.5], t0=0.002)
+    resumed = FaultDetector(DetectorConfig(threshold=0.1, arm_delay=0.0))
+    resumed.load_state(det.state())
+    assert resumed.fault and resumed.resets == [0.001] and resumed.detections == [0.0, 0.002]
+    assert "no residual evaluated since the start" in resumed.acknowledge(None)
+    assert resumed.fault
