@@ -112,12 +112,13 @@ class JointModuleNode(Node):
                                                    protocol.RECORD_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, protocol.DIAGNOSTICS, 10)
         self.lean_group = LeanGroup()
-        for slot, (msg_type, stream, layout) in enumerate((
-                (JointState, protocol.ENCODER, self._encoder_layout),
-                (WrenchStamped, protocol.TORQUE, self._torque_layout))):
+        self._sample_subs = [
             self.create_subscription(msg_type, stream, self._sample_handler(slot, layout, stream),
                                      protocol.STREAM_QOS, callback_group=self.lean_group,
                                      raw=True)
+            for slot, (msg_type, stream, layout) in enumerate((
+                (JointState, protocol.ENCODER, self._encoder_layout),
+                (WrenchStamped, protocol.TORQUE, self._torque_layout)))]
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
         self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat, clock=steady)
@@ -276,7 +277,13 @@ class JointModuleNode(Node):
             self.core.mark_stale()
             self._cmd_pub.publish(protocol.command_msg(self.module,
                                                        self.get_clock().now().to_msg(), 0.0))
-            self.get_logger().error(f"no measurement for {timeout:g} s: zero command (stale)")
+            if any(sub.get_publisher_count() for sub in self._sample_subs):
+                self.get_logger().error(f"no measurement for {timeout:g} s while the sample "
+                                        "publisher is still there: zero command (stale)")
+            else:      # the bridge finished its run, or was stopped: an end, not a failure
+                self.get_logger().info(f"measurements ended (no sample publisher for "
+                                       f"{timeout:g} s: the run is over or the bridge "
+                                       "stopped): zero command (stale)")
             self._publish_diagnostics()
 
     def _resume(self) -> None:

@@ -74,6 +74,9 @@ CLOCK_TOPIC = "/clock"
 CLOCK_QOS = QoSProfile(depth=1)
 TICK_S = 0.01            # housekeeping timer: start, step_timeout, live-set polling
 DIAG_PERIOD_S = 1.0
+# the summary's words for a reconfiguration's action (bridge_records.Reconfiguration.action)
+ACTION_TEXT = {"brake": "joint braked", "limp": "joint limp (zero torque)",
+               "release": "brake released", "attach": "attached", "detach": "detached"}
 BATCH_STEPS = 64         # steps one callback may take when nothing has to be awaited
 
 
@@ -111,6 +114,7 @@ class BridgeNode(Node):
         self.exit_on_done = cfg.exit_on_done
         self.summary_file = cfg.summary_file
         self.clock_period = cfg.clock_period
+        self._progress_mark = (0, time.monotonic())
         self._clock_t: float | None = None
         self.done = False
         self.summary: dict | None = None
@@ -157,6 +161,8 @@ class BridgeNode(Node):
         self._tick_timer = self.create_timer(TICK_S, self._on_tick, clock=steady)
         self._diag_timer = self.create_timer(DIAG_PERIOD_S, self._publish_diagnostics,
                                              clock=steady)
+        if cfg.progress_period > 0.0:
+            self.create_timer(cfg.progress_period, self._log_progress, clock=steady)
         self._rt_timer = None
         self._prepared: StepSamples | None = None   # realtime: next samples, for the tick
         if self.core.mode == "realtime":
@@ -240,6 +246,8 @@ class BridgeNode(Node):
             self._poll_counts_of(m, now)
 
     def _poll_counts_of(self, m: str, now: float) -> None:
+        if self.done:                       # the sample writers are gone
+            return
         writers = self._cmd_sub[m].get_publisher_count()
         if writers != self.live_set.writers(m):
             prefix = self._participant_prefix()
@@ -432,12 +440,30 @@ class BridgeNode(Node):
         if core.phase is Phase.IDLE:
             self._begin()
 
+    def _log_progress(self) -> None:
+        """One line every progress_period while stepping: a sign of life between events."""
+        core, now = self.core, time.monotonic()
+        k0, w0 = self._progress_mark
+        self._progress_mark = (core.k, now)
+        if core.phase is Phase.WAITING or self.done:
+            return
+        rate = (core.k - k0) / (now - w0) if now > w0 else 0.0
+        self.get_logger().info(
+            f"t_sim {core.t:.3f} of {core.n_steps * core.dt:.3f} s, {rate:.0f} steps/s, live "
+            f"{', '.join(sorted(core.live)) or 'none'}")
+
     def _on_done(self) -> None:
         if self.done:
             return
         self.done = True
         if self._rt_timer is not None:
             self._rt_timer.cancel()
+        # no more samples: the modules' readers see their writer leave, and take the end of
+        # their measurements for the end of the run rather than a stalled bridge
+        for pub in (*self._enc_pub.values(), *self._tq_pub.values()):
+            self.destroy_publisher(pub)
+        self._enc_pub.clear()
+        self._tq_pub.clear()
         self.summary = self.core.summary()
         self._log_summary(self.summary)
         if self.summary_file:
@@ -451,15 +477,22 @@ class BridgeNode(Node):
     def _log_summary(self, s: dict) -> None:
         lines = [f"done: {s['steps']} steps ({s['sim_time_s']:.3f} s simulated) in "
                  f"{s['wall_time_s']:.2f} s wall = {s['steps_per_s'] or 0.0:.0f} steps/s, "
-                 f"mode {s['mode']}, detach_policy {s['detach_policy']}"]
+                 f"mode {s['mode']}, detach_policy {s['detach_policy']}; "
+                 + ("exiting (exit_on_done)" if self.exit_on_done else
+                    "staying up with the stepping stopped (exit_on_done false): Ctrl-C ends")]
         for m, c in s["counters"].items():
             lines.append(f"  {m}: " + ", ".join(f"{k} {v}" for k, v in c.items()))
         for r in s["reconfigurations"]:
             latency = r["notice_latency_s"]
-            silent = ("" if latency is None
-                      else f", noticed {1e3 * latency:.0f} ms after its last command")
+            if latency is None:
+                silent = ""
+            elif r["kind"] == "live":          # back: how long it had been silent
+                silent = f", back after {1e3 * latency:.0f} ms without a command"
+            else:
+                silent = f", noticed {1e3 * latency:.0f} ms after its last command"
+            action = ACTION_TEXT.get(r["action"], r["action"])
             lines.append(f"  {r['module']} {r['kind']} at t_sim {r['sim_t']:.3f} s "
-                         f"(wall {_wall_str(r['wall_time'])}){silent}: {r['action']}")
+                         f"(wall {_wall_str(r['wall_time'])}){silent}: {action}")
         self.get_logger().info("\n".join(lines))
 
     # ------------------------------------------------------------------ diagnostics

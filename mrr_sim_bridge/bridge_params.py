@@ -39,8 +39,9 @@ def _fixed(default, description, **rules):
 class BridgeConfig:
     """The bridge's own settings (the chain and the modules come from the scenario)."""
 
-    scenario: str = _fixed("", "path of the scenario YAML (hardware list, control_rate, "
-                           "physics_rate, gravity, seed, payload, events) [file]")
+    scenario: str = _fixed("", "the scenario YAML (hardware list, control_rate, "
+                           "physics_rate, gravity, seed, payload, events): a path, or a name "
+                           "under config/scenarios, e.g. paper_sec5 [file]")
     mode: str = _fixed("lockstep", "'lockstep': step k+1 only after every live module "
                        "answered step k (or step_timeout); 'realtime': fixed wall-clock rate "
                        "control_rate * realtime_factor, latest commands applied [-]",
@@ -67,7 +68,11 @@ class BridgeConfig:
     realtime_factor: float = _fixed(1.0, "realtime mode: simulated seconds per wall-clock "
                                     "second [-]", ge=0.01, le=100.0)
     exit_on_done: bool = _fixed(False, "main() returns after the summary instead of staying "
-                                "up with the stepping stopped [-]")
+                                "up with the stepping stopped (`mrr bridge` sets it unless "
+                                "--stay-up) [-]")
+    progress_period: float = _fixed(5.0, "log one progress line (simulated time, steps/s, live "
+                                    "modules) every this much wall time while stepping; "
+                                    "0 = never [s]", ge=0.0, le=3600.0)
     clock_period: float = _fixed(0.01, "publish /clock at the first step at least this "
                                  "much simulated time after the previous one; 0 = every step. "
                                  "/clock only drives the nodes' ROS time (stamps of "

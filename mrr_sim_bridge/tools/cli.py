@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import textwrap
 from pathlib import Path
 
 import rclpy
@@ -32,11 +33,23 @@ from mrr_ftc_nodes import joint_module_node, protocol
 from mrr_ftc_nodes.core.names import MODES, MODULE_NAME, POLICIES
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import configure_dds
-from mrr_sim_bridge import baselines, bridge_node, calibration, campaign, runner, scenario
+from mrr_sim_bridge import (
+    baselines,
+    bridge_node,
+    bridge_params,
+    calibration,
+    campaign,
+    runner,
+    scenario,
+)
 from mrr_sim_bridge.scenario_files import load_scenario_raw, resolve_config
 from mrr_sim_bridge.tools import demo, ros_graph
 
 BRIDGE_NODE = "/mrr/sim_bridge"
+HELP_WIDTH = 90
+MODE_HELP = ("lockstep (default): every step waits for every live module's command, "
+             "reproducible; realtime: the bridge steps on the wall clock and applies the "
+             "latest commands (a live run)")
 
 
 def print_summary(metrics: dict, names, out=sys.stdout) -> None:
@@ -93,6 +106,7 @@ def cmd_params(args) -> int:
 
 MODULE_STATE_DIR = "results/modules/{name}"     # mrr module's default per-module folder
 STATE_FILE, EVENT_LOG = "state.json", "fault_events.jsonl"
+STATE_HELP_DIR = MODULE_STATE_DIR.format(name="NAME")
 
 
 def cmd_module(args, ros_args) -> int:
@@ -109,12 +123,26 @@ def cmd_module(args, ros_args) -> int:
 
 
 def cmd_bridge(args, ros_args) -> int:
-    argv = ["--ros-args", "-p", f"scenario:={resolve_config(args.scenario).resolve()}"]
+    argv = ["--ros-args", "-p", f"scenario:={resolve_config(args.scenario).resolve()}",
+            "-p", f"exit_on_done:={str(not args.stay_up).lower()}"]
     if args.mode:
         argv += ["-p", f"mode:={args.mode}"]
     if args.policy:
         argv += ["-p", f"detach_policy:={args.policy}"]
+    if args.duration is not None:
+        argv += ["-p", f"duration:={float(args.duration)}"]
     return bridge_node.main(argv + ros_args)
+
+
+def bridge_parameters_text() -> str:
+    """The sim_bridge's parameters with their descriptions, from its schema (--help)."""
+    lines = ["sim_bridge parameters (after --ros-args as -p NAME:=VALUE, e.g. -p "
+             "summary_file:=summary.json):"]
+    for spec in bridge_params.PARAMETERS:
+        lines += textwrap.wrap(f"{spec.name} (default {spec.default!r}): {spec.description}",
+                               HELP_WIDTH, initial_indent="  ", subsequent_indent="      ")
+    lines.append("  fault.<module>, payload_mass: set while running (mrr fault, mrr payload)")
+    return "\n".join(lines)
 
 
 def _with_node(fn):
@@ -261,8 +289,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "module", help="run one joint_module node",
         description="Run one joint_module node (ros2 run mrr_ftc joint_module). Its state "
-        f"snapshot (estimates, latched flag) goes to {MODULE_STATE_DIR}/{STATE_FILE} and "
-        f"its fault-event log to {MODULE_STATE_DIR}/{EVENT_LOG}; started again with the "
+        f"snapshot (estimates, latched flag) goes to {STATE_HELP_DIR}/{STATE_FILE} and "
+        f"its fault-event log to {STATE_HELP_DIR}/{EVENT_LOG}; started again with the "
         "same folder, the module resumes from the snapshot. Any node parameter can follow "
         "--ros-args (-p name:=value); a name the node does not declare is refused.",
         epilog="example: mrr module m2 --params-file paper_sec5 --ros-args -p "
@@ -273,21 +301,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sim-time", action="store_true", help="use_sim_time:=true")
     p.add_argument("--state-dir", metavar="DIR",
                    help=f"folder of the state file and the fault-event log (default "
-                        f"{MODULE_STATE_DIR}, relative to the working folder)")
+                        f"{STATE_HELP_DIR}, relative to the working folder)")
     p.add_argument("--no-state", action="store_true",
                    help="no state file and no event log: a restart starts afresh")
     p.set_defaults(func=cmd_module, ros=True)
 
-    p = sub.add_parser("bridge", help="run the sim_bridge node")
-    p.add_argument("--scenario", default="paper_sec5", help="scenario (default paper_sec5)")
-    p.add_argument("--mode", choices=MODES)
+    p = sub.add_parser(
+        "bridge", help="run the sim_bridge node",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=textwrap.fill(
+            "Run the sim_bridge node (ros2 run mrr_ftc sim_bridge): it waits for the "
+            "scenario's modules (start_timeout), steps the simulation, logs a progress line "
+            "every progress_period and, at the end of the run, its summary ('done: ...'). "
+            "Then it exits (status 0) unless --stay-up.", HELP_WIDTH),
+        epilog=bridge_parameters_text())
+    p.add_argument("--scenario", default="paper_sec5",
+                   help="scenario: a path, or a name under config/scenarios (default "
+                        "paper_sec5)")
+    p.add_argument("--mode", choices=MODES, help=MODE_HELP)
     p.add_argument("--policy", choices=POLICIES,
-                   help="what a module whose node dies becomes")
+                   help="what the joint of a module whose node dies becomes (default brake)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="simulated seconds to run (default: the scenario's duration)")
+    p.add_argument("--stay-up", action="store_true",
+                   help="stay up after the run's summary (exit_on_done:=false), e.g. for "
+                        "mrr topic/node after the run")
     p.set_defaults(func=cmd_bridge, ros=True)
 
-    p = sub.add_parser("topic", help="list topics or echo one")
-    p.add_argument("action", choices=("list", "echo"))
-    p.add_argument("topic", nargs="?")
+    p = sub.add_parser("topic", help="list the topics, or print the messages of one",
+                       description="list: the topics of the ROS graph (after --wait of "
+                       "discovery). echo TOPIC: print its messages as ros2 topic echo does, "
+                       "each preceded by a '# received' comment with the wall-clock time; a "
+                       "latched topic (fault) shows its current value at once.")
+    p.add_argument("action", choices=("list", "echo"), help="list or echo")
+    p.add_argument("topic", nargs="?", help="echo: the topic, e.g. /mrr/m1/fault")
     p.add_argument("--count", type=int, default=0, help="stop after N messages (echo)")
     p.add_argument("--wait", type=float, default=1.5, help="discovery time in s")
     p.add_argument("-t", "--show-types", action="store_true", help="list: with types")
@@ -298,8 +345,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait", type=float, default=1.5, help="discovery time in s")
     p.set_defaults(func=cmd_node, ros=True)
 
-    p = sub.add_parser("fault", help="set a module's actuator effectiveness in the bridge")
-    p.add_argument("module")
+    p = sub.add_parser("fault", help="set a module's actuator effectiveness in the bridge",
+                       description="Inject an actuator fault into the running simulation: "
+                       "the bridge parameter fault.MODULE (K_tau) is set, applied at the next "
+                       "step. 1 = healthy, 0.5 = half the torque, 0 = failed.")
+    p.add_argument("module", help="module name, e.g. m1")
     p.add_argument("effectiveness", type=float, help="K_tau in [0, 1]")
     p.set_defaults(func=cmd_fault, ros=True)
 
@@ -330,9 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", choices=POLICIES, default="brake")
     p.add_argument("--rate", type=float, choices=(500.0, 1000.0), default=1000.0,
                    help="control rate in Hz (the paper's 1000, or 500)")
-    p.add_argument("--mode", choices=MODES, default="lockstep",
-                   help="lockstep: every step waits for every live module; realtime: the "
-                        "bridge steps on the wall clock (a live run)")
+    p.add_argument("--mode", choices=MODES, default="lockstep", help=MODE_HELP)
     p.add_argument("--offline", action="store_true", help="the same scenario without ROS")
     p.set_defaults(func=cmd_demo)
 

@@ -1,11 +1,14 @@
 """~/reset_fault of a module process started as the README starts it (`mrr module`, its
 main() serving the per-step path from the lean loop): refused while the residual is above the
 threshold, accepted once it is below, through `mrr reset`; logged in the event log and the
-state file under the default per-module folder, and the cleared flag is published."""
+state file under the default per-module folder, and the cleared flag is published; the same
+command started again resumes from that folder."""
 import json
 import os
+import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 from geometry_msgs.msg import WrenchStamped
@@ -77,6 +80,22 @@ def test_reset_fault_refused_while_the_residual_is_high_then_accepted_and_logged
         detector = json.loads((folder / "state.json").read_text())["detector"]
         assert detector["fault"] is False and detector["resets"] == [0.002]
         assert detector["detections"] == [0.001]
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+        again = subprocess.Popen([str(MRR), "module", "m1"], cwd=tmp_path, env=env,
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        guard = threading.Timer(30.0, again.kill)          # bounded: a hung start fails
+        guard.start()
+        lines = []
+        for line in again.stdout:
+            lines.append(line)
+            if "ready, threshold" in line:
+                break
+        again.send_signal(signal.SIGINT)
+        again.wait(timeout=20)
+        guard.cancel()
+        assert any(f"resumed from {folder / 'state.json'}: fault latched = False" in x
+                   for x in lines), lines
     finally:
         if proc.poll() is None:
             proc.terminate()
