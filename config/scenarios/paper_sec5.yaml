@@ -1,8 +1,8 @@
 # Section V of the paper: 3-DOF arm in a horizontal plane, faults on joint 1 (7 s) and 3 (15 s).
 # Hardware = Table I and eq. (44); module blocks = the paper's controller and observer values
 # (eq. 44, text after Table I) plus the numerical choices documented in the README.
-# Thresholds: written by `mrr calibrate config/scenarios/paper_sec5.yaml` (margin 1.5 over
-# fault-free variants); see README "Thresholds".
+# Thresholds: written by `mrr calibrate config/scenarios/paper_sec5.yaml` (the default margin
+# 1.6 over fault-free variants); see README "Thresholds".
 name: paper_sec5
 duration: 60.0
 control_rate: 1000

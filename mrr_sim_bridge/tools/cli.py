@@ -244,6 +244,8 @@ def cmd_demo(args) -> int:
     print_summary(m, [n for n in m if isinstance(m[n], dict) and "false_alarms" in m[n]])
     for p in result.paths:
         print(f"wrote {p}")
+    print(f"logs (one per process): {result.logs}\nfault-event log: {result.event_log}\n"
+          f"state snapshots: {result.state_dir}")
     return 0
 
 

@@ -66,6 +66,9 @@ class DemoResult:
     kill_wall: float | None = None
     restart_wall: float | None = None
     fault_lines: list[str] = field(default_factory=list)
+    logs: Path | None = None            # one log file per process
+    event_log: Path | None = None       # the modules' fault-event log (JSON lines)
+    state_dir: Path | None = None       # their state snapshots
 
 
 def ros_env() -> dict:
@@ -76,12 +79,15 @@ def ros_env() -> dict:
     return env
 
 
+EVENT_LOG = "fault_events.jsonl"      # in <out>/state/, shared by the modules
+
+
 def module_command(name: str, params_file: Path, state_dir: Path) -> list[str]:
     return [sys.executable, "-m", "mrr_ftc_nodes.joint_module_node", "--ros-args",
             "-p", f"module:={name}", "--params-file", str(params_file),
             "-p", "use_sim_time:=true",
             "-p", f"state_file:={state_dir / f'{name}.state.json'}",
-            "-p", f"event_log:={state_dir / 'fault_events.jsonl'}"]
+            "-p", f"event_log:={state_dir / EVENT_LOG}"]
 
 
 CLOCK_PERIOD_S = 0.01    # /clock only times the demo's kill and restart and the log stamps
@@ -188,11 +194,13 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
     lean = LeanLoop(monitor, monitor.lean_group, executor)
-    result = DemoResult(metrics={}, paths=[])
+    result = DemoResult(metrics={}, paths=[], logs=logs, state_dir=state_dir,
+                        event_log=state_dir / EVENT_LOG)
     wall0 = time.monotonic()
     try:
         monitor.say(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}: starting sim_bridge and modules "
-                    f"{', '.join(scen.names)} (logs in {logs})")
+                    f"{', '.join(scen.names)} (logs in {logs}, fault-event log "
+                    f"{result.event_log})")
         for name in scen.names:
             start(name, module_command(name, params_file, state_dir))
         while not monitor.recorder.matched():       # record from the first step on

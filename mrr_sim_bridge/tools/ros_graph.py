@@ -5,12 +5,15 @@
   between messages);
 * :func:`echo` subscribes with QoS matched to the publishers (a latched ``fault`` topic is
   read transient-local, as ``ros2 topic echo`` does), so a late echo shows the current flag;
+  each message is preceded by a ``# received HH:MM:SS.mmm`` comment (a ``Bool`` has no
+  stamp of its own; the YAML stays valid);
 * :func:`topic_list`, :func:`node_list` wait a discovery period, then list the graph;
 * :func:`set_parameters` calls a node's ``set_parameters`` service (``mrr fault``);
 * :func:`trigger` calls a ``std_srvs/Trigger`` service (``mrr reset``).
 """
 from __future__ import annotations
 
+import datetime
 import importlib
 import math
 import sys
@@ -95,6 +98,11 @@ def _wait_discovery(node: Node, seconds: float, done: Callable[[], bool] | None 
         rclpy.spin_once(node, timeout_sec=0.05)
 
 
+def _wall_stamp(wall_time: float) -> str:
+    """Local wall-clock time to the millisecond, as the bridge's log writes it."""
+    return datetime.datetime.fromtimestamp(wall_time).strftime("%H:%M:%S.%f")[:-3]
+
+
 def topic_list(node: Node, wait: float = DISCOVERY_S, with_types: bool = False) -> list[str]:
     _wait_discovery(node, wait)
     return [f"{name} [{', '.join(types)}]" if with_types else name
@@ -138,7 +146,7 @@ def echo(node: Node, topic: str, count: int = 0, wait: float = 10.0,
 
     def show(msg):
         nonlocal printed
-        out.write(message_to_yaml(msg) + "---\n")
+        out.write(f"# received {_wall_stamp(time.time())}\n" + message_to_yaml(msg) + "---\n")
         out.flush()
         printed += 1
 
