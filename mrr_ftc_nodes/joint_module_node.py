@@ -28,6 +28,10 @@ rule, and is refused when set at run time. A marginal configuration is logged an
 WARN on ``/diagnostics``. Parameters set at run time rebuild the core's configuration
 (estimates and detector state start afresh; the counters of the report go on).
 
+Measurements that stop for ``input.timeout`` put the module in the safe state (zero command,
+STALE); that is logged as an ERROR while the sample publisher is still there (a stalled
+bridge), as INFO once it left (the bridge drops its sample writers at the end of its run).
+
 The node holds no control or health logic: the core steps, rejects, goes stale and reports
 its status; the node moves messages and publishes.
 """

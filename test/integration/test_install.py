@@ -9,6 +9,8 @@ from pathlib import Path
 import pytest
 from ament_index_python.packages import get_package_share_directory
 
+from test.rosutil import domain_for
+
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE_FILES = ["package.xml", "setup.py", "setup.cfg", "resource", "mrr_ftc_nodes",
                  "mrr_sim_bridge", "config", "README.md"]
@@ -50,6 +52,22 @@ def test_colcon_built_joint_module_refuses_a_bad_parameter(colcon_install):
     assert out.returncode == 2
     assert "observer.k1: must be > 0, got -1.0" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_colcon_built_sim_bridge_takes_a_scenario_name(colcon_install):
+    """`ros2 run mrr_ftc sim_bridge --ros-args -p scenario:=paper_sec6` after `source
+    install/setup.bash` (which sets AMENT_PREFIX_PATH to the install prefix)."""
+    site = next(colcon_install.glob("lib/python3*/site-packages"))
+    prefixes = os.pathsep.join([str(colcon_install),
+                                os.environ.get("AMENT_PREFIX_PATH", sys.prefix)])
+    env = dict(os.environ, PYTHONPATH=str(site), AMENT_PREFIX_PATH=prefixes,
+               ROS_DOMAIN_ID=str(domain_for(86)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    out = subprocess.run([str(colcon_install / "lib/mrr_ftc/sim_bridge"), "--ros-args",
+                          "-p", "scenario:=paper_sec6", "-p", "duration:=0.02",
+                          "-p", "exit_on_done:=true", "-p", "start_timeout:=0.01"],
+                         env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "scenario 'paper_sec6'" in out.stderr and "done: 21 steps" in out.stderr
 
 
 def test_venv_install_is_found_by_ament_index():
