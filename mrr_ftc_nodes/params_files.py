@@ -22,8 +22,7 @@ import re
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-import yaml
-
+from mrr_ftc_nodes import yaml_files
 from mrr_ftc_nodes.core.schema import ConfigError
 from mrr_ftc_nodes.share import find_config
 
@@ -51,15 +50,7 @@ def prepare(argv: Sequence[str]) -> tuple[list[str], list[Path]]:
 
 def sections(path: Path) -> list[str]:
     """The node keys of a params file; ConfigError when it is no ROS params file."""
-    try:
-        data = yaml.safe_load(Path(path).read_text())
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read params file ({exc.strerror})") from exc
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{path}: not valid YAML{where}: {problem}") from exc
+    data = yaml_files.load(path, "params file")
     expected = f"expected `/<namespace>/<node>: {{{PARAMETERS_KEY}: {{...}}}}`"
     if not isinstance(data, dict) or not data:
         raise ConfigError(f"{path}: not a ROS params file ({expected})")

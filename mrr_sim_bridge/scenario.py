@@ -23,6 +23,7 @@ from typing import Any
 import jsonschema
 import yaml
 
+from mrr_ftc_nodes import yaml_files
 from mrr_ftc_nodes.core import params, schema
 from mrr_ftc_nodes.core.params import ConfigError, ModuleConfig
 from mrr_ftc_nodes.core.trajectory import SineTrajectory, spec_parameters
@@ -236,9 +237,9 @@ def _hardware(m: Mapping[str, Any], path: str) -> ModuleHardware:
 def _apply_thresholds(raw: dict) -> None:
     path = Path(raw["thresholds_file"])
     try:
-        record = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"thresholds_file: cannot read {path} ({exc})") from exc
+        record = yaml_files.load(path, "thresholds file")
+    except ConfigError as exc:
+        raise ConfigError(f"thresholds_file: {exc}") from exc
     thresholds = record.get("thresholds") if isinstance(record, dict) else None
     if not isinstance(thresholds, dict):
         raise ConfigError(f"thresholds_file: {path} has no 'thresholds' mapping")
@@ -313,14 +314,7 @@ def from_dict(raw: Mapping[str, Any]) -> Scenario:
 
 def load_raw(path: str | Path) -> dict:
     """Read a scenario YAML file; ConfigError when unreadable or not a mapping."""
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read scenario file ({exc.strerror})") from exc
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
+    raw = yaml_files.load(path, "scenario file")
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: a scenario must be a mapping with name, duration, "
                           "control_rate and modules")

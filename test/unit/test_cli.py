@@ -37,3 +37,20 @@ def test_scenario_with_an_evaluation_block_runs_the_baseline(tmp_path, capsys):
     assert code == 0, capsys.readouterr().err
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["controller"] == "pid" and metrics["detector"] == "ours"
+
+
+def test_broken_yaml_is_one_line_with_its_place(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\nduration: [1,\n")
+    assert cli.main(["scenario", str(bad), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"mrr: error: {bad}: not valid YAML at line 3, column 1: expected the node " \
+                  "content, but found '<stream end>'\n"
+
+
+def test_params_names_are_looked_up_under_config_params_without_ament(monkeypatch):
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    found = scenario_files.resolve_config("paper_sec5", "params")
+    assert found.parts[-3:] == ("config", "params", "paper_sec5.yaml") and found.is_file()
+    with pytest.raises(ConfigError, match=r"nope\.yaml in .*config/params\)"):
+        scenario_files.resolve_config("nope", "params")
