@@ -8,7 +8,11 @@ Started once per module, in the namespace ``/mrr/<module>``::
 
 It subscribes only to its own ``encoder`` and ``torque`` (and ``/clock``), and publishes
 ``command`` (stamped with the measurement it answers), ``fault`` (latched, on change and as a
-heartbeat), ``residual`` (every ``record_period``) and ``/diagnostics``.
+heartbeat), ``residual`` (every ``record_period``) and ``/diagnostics``. Its service
+``~/reset_fault`` (``std_srvs/Trigger``, ``mrr reset <m>``) acknowledges a latched fault as
+the core's rule allows (refused, with the reason, while the residual is above the threshold);
+an accepted reset goes to the event log and the state file before the cleared flag is
+published.
 
 The per-step path takes and publishes CDR bytes (:mod:`mrr_ftc_nodes.cdr`; on the wire they
 are ordinary ``sensor_msgs/JointState`` and ``geometry_msgs/WrenchStamped``) in a
@@ -23,6 +27,10 @@ limit of lambda dt) refuses stops the node at start-up with the parameter's name
 rule, and is refused when set at run time. A marginal configuration is logged and reported
 WARN on ``/diagnostics``. Parameters set at run time rebuild the core's configuration
 (estimates and detector state start afresh; the counters of the report go on).
+
+Measurements that stop for ``input.timeout`` put the module in the safe state (zero command,
+STALE); that is logged as an ERROR while the sample publisher is still there (a stalled
+bridge), as INFO once it left (the bridge drops its sample writers at the end of its run).
 
 The node holds no control or health logic: the core steps, rejects, goes stale and reports
 its status; the node moves messages and publishes.
@@ -40,6 +48,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
 
 from mrr_ftc_nodes import cdr, node_main, protocol, ros_params
 from mrr_ftc_nodes.core import params
@@ -76,7 +85,9 @@ class JointModuleNode(Node):
         self.resumed = False
         ros_params.declare(self, [MODULE_SPEC], describe_allowed=False,
                            defaults={"module": module})
-        self.setup = build_node_setup(ros_params.declare(self, SPECS))
+        values = ros_params.declare(self, SPECS)
+        ros_params.refuse_undeclared(self)       # a typo must not leave a default in place
+        self.setup = build_node_setup(values)
         self.core = self._core_of(self.setup)
         self._config_warned = False
         self._log_warnings()
@@ -105,12 +116,13 @@ class JointModuleNode(Node):
                                                    protocol.RECORD_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, protocol.DIAGNOSTICS, 10)
         self.lean_group = LeanGroup()
-        for slot, (msg_type, stream, layout) in enumerate((
-                (JointState, protocol.ENCODER, self._encoder_layout),
-                (WrenchStamped, protocol.TORQUE, self._torque_layout))):
+        self._sample_subs = [
             self.create_subscription(msg_type, stream, self._sample_handler(slot, layout, stream),
                                      protocol.STREAM_QOS, callback_group=self.lean_group,
                                      raw=True)
+            for slot, (msg_type, stream, layout) in enumerate((
+                (JointState, protocol.ENCODER, self._encoder_layout),
+                (WrenchStamped, protocol.TORQUE, self._torque_layout)))]
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
         self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat, clock=steady)
@@ -123,6 +135,7 @@ class JointModuleNode(Node):
                                               autostart=False)
         if self._state_file:
             self.create_timer(node.state_period, self._save_state, clock=steady)
+        self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)   # executor-served
         self._publish_fault(force=True)
         self.get_logger().info(f"module {module}: ready, threshold "
                                f"{self.core.detector.threshold:g} rad/s")
@@ -235,7 +248,8 @@ class JointModuleNode(Node):
                                    f"{self.core.detector.threshold:g}")
         if self.core.detector.fault != self._fault_published:
             # on disk first, then announced: a kill right after the announcement keeps it
-            self._log_event(t, out)
+            self._log_event("fault_raised" if self.core.detector.fault else "fault_cleared", t,
+                            out.residual)
             self._save_state()
             self._publish_fault()
             self._publish_diagnostics()
@@ -267,7 +281,13 @@ class JointModuleNode(Node):
             self.core.mark_stale()
             self._cmd_pub.publish(protocol.command_msg(self.module,
                                                        self.get_clock().now().to_msg(), 0.0))
-            self.get_logger().error(f"no measurement for {timeout:g} s: zero command (stale)")
+            if any(sub.get_publisher_count() for sub in self._sample_subs):
+                self.get_logger().error(f"no measurement for {timeout:g} s while the sample "
+                                        "publisher is still there: zero command (stale)")
+            else:      # the bridge finished its run, or was stopped: an end, not a failure
+                self.get_logger().info(f"measurements ended (no sample publisher for "
+                                       f"{timeout:g} s: the run is over or the bridge "
+                                       "stopped): zero command (stale)")
             self._publish_diagnostics()
 
     def _resume(self) -> None:
@@ -294,15 +314,30 @@ class JointModuleNode(Node):
         if self._state_file:
             write_state(self._state_file, {"module": self.module, **self.core.snapshot()})
 
-    def _log_event(self, t: float, out) -> None:
+    def _log_event(self, event: str, t: float | None, residual: float | None) -> None:
         if self._event_log is None:
             return
         core = self.core
         self._event_log.append({
-            "module": self.module, "event": "fault_raised" if core.detector.fault
-            else "fault_cleared", "t": t, "wall_time": time.time(),
-            "residual": out.residual,
+            "module": self.module, "event": event, "t": t, "wall_time": time.time(),
+            "residual": residual,
             "threshold": core.detector.threshold, "k_hat": core.health.k_hat})
+
+    def _on_reset_fault(self, _request: Trigger.Request,
+                        response: Trigger.Response) -> Trigger.Response:
+        """``~/reset_fault``: acknowledge a latched fault, as the core's rule allows; an
+        accepted reset is logged and saved before the cleared flag is announced."""
+        was_latched = self.core.detector.fault
+        response.success, response.message = self.core.reset_fault()
+        if response.success and was_latched:
+            self.get_logger().warn(f"reset_fault: {response.message}")
+            self._log_event("fault_reset", self.core.last_time, self.core.detector.residual)
+            self._save_state()
+            self._publish_fault()
+            self._publish_diagnostics()
+        else:
+            self.get_logger().info(f"reset_fault: {response.message}")
+        return response
 
     # --- reports ----------------------------------------------------------------------
     def _publish_fault(self, force: bool = False) -> bool:
@@ -344,8 +379,11 @@ def _module_from_args(context) -> str:
 
 
 def main(args: list[str] | None = None) -> int:
-    return node_main.run(protocol.MODULE_NODE, lambda: JointModuleNode(
-        _module_from_args(rclpy.get_default_context())), args)
+    def module() -> str:
+        return _module_from_args(rclpy.get_default_context())
+
+    return node_main.run(protocol.MODULE_NODE, lambda: JointModuleNode(module()), args,
+                         fqn=lambda: f"{protocol.namespace(module())}/{protocol.MODULE_NODE}")
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ install, plus the offline tools.
     mrr node list
     mrr fault MODULE K                   set a module's actuator effectiveness in the bridge
     mrr payload KG                       set the tip payload in the bridge
+    mrr reset MODULE                     acknowledge a module's latched fault
     mrr scenario FILE.yaml --out DIR     run a scenario offline (no ROS), write results
     mrr calibrate FILE.yaml --out FILE   detector thresholds from fault-free variants
     mrr params FILE.yaml --out FILE      joint_module params file of a scenario
@@ -22,21 +23,34 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import textwrap
 from pathlib import Path
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from mrr_ftc_nodes import joint_module_node
-from mrr_ftc_nodes.core.names import MODES, POLICIES
+from mrr_ftc_nodes import joint_module_node, protocol
+from mrr_ftc_nodes.core.names import MODES, MODULE_NAME, POLICIES
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import configure_dds
-from mrr_sim_bridge import baselines, bridge_node, calibration, campaign, runner, scenario
+from mrr_sim_bridge import (
+    baselines,
+    bridge_node,
+    bridge_params,
+    calibration,
+    campaign,
+    runner,
+    scenario,
+)
 from mrr_sim_bridge.scenario_files import load_scenario_raw, resolve_config
 from mrr_sim_bridge.tools import demo, deploy, deployment, ros_graph
 
 BRIDGE_NODE = "/mrr/sim_bridge"
+HELP_WIDTH = 90
+MODE_HELP = ("lockstep (default): every step waits for every live module's command, "
+             "reproducible; realtime: the bridge steps on the wall clock and applies the "
+             "latest commands (a live run)")
 
 
 def print_summary(metrics: dict, names, out=sys.stdout) -> None:
@@ -91,22 +105,45 @@ def cmd_params(args) -> int:
     return 0
 
 
+MODULE_STATE_DIR = "results/modules/{name}"     # mrr module's default per-module folder
+STATE_FILE, EVENT_LOG = "state.json", "fault_events.jsonl"
+STATE_HELP_DIR = MODULE_STATE_DIR.format(name="NAME")
+
+
 def cmd_module(args, ros_args) -> int:
     argv = ["--ros-args", "-p", f"module:={args.name}"]
+    if not args.no_state:        # a restarted module resumes: the state is on by default
+        folder = Path(args.state_dir or MODULE_STATE_DIR.format(name=args.name)).resolve()
+        argv += ["-p", f"state_file:={folder / STATE_FILE}",
+                 "-p", f"event_log:={folder / EVENT_LOG}"]
     if args.params_file:
-        argv += ["--params-file", str(resolve_config(args.params_file))]
+        argv += ["--params-file", str(resolve_config(args.params_file, "params"))]
     if args.sim_time:
         argv += ["-p", "use_sim_time:=true"]
     return joint_module_node.main(argv + ros_args)
 
 
 def cmd_bridge(args, ros_args) -> int:
-    argv = ["--ros-args", "-p", f"scenario:={resolve_config(args.scenario).resolve()}"]
+    argv = ["--ros-args", "-p", f"scenario:={resolve_config(args.scenario).resolve()}",
+            "-p", f"exit_on_done:={str(not args.stay_up).lower()}"]
     if args.mode:
         argv += ["-p", f"mode:={args.mode}"]
     if args.policy:
         argv += ["-p", f"detach_policy:={args.policy}"]
+    if args.duration is not None:
+        argv += ["-p", f"duration:={float(args.duration)}"]
     return bridge_node.main(argv + ros_args)
+
+
+def bridge_parameters_text() -> str:
+    """The sim_bridge's parameters with their descriptions, from its schema (--help)."""
+    lines = ["sim_bridge parameters (after --ros-args as -p NAME:=VALUE, e.g. -p "
+             "summary_file:=summary.json):"]
+    for spec in bridge_params.PARAMETERS:
+        lines += textwrap.wrap(f"{spec.name} (default {spec.default!r}): {spec.description}",
+                               HELP_WIDTH, initial_indent="  ", subsequent_indent="      ")
+    lines.append("  fault.<module>, payload_mass: set while running (mrr fault, mrr payload)")
+    return "\n".join(lines)
 
 
 def _with_node(fn):
@@ -175,6 +212,20 @@ def cmd_payload(args, _ros_args) -> int:
     return _set_bridge({"payload_mass": float(args.mass)})
 
 
+def cmd_reset(args, _ros_args) -> int:
+    if not MODULE_NAME.match(args.module):
+        raise ConfigError(f"module: must match {MODULE_NAME.pattern}, got {args.module!r}")
+    service = f"{protocol.namespace(args.module)}/{protocol.MODULE_NODE}/reset_fault"
+
+    def run(node):
+        response = ros_graph.trigger(node, service, timeout=args.wait)
+        print(f"{args.module}: {response.message}",
+              file=sys.stdout if response.success else sys.stderr)
+        return 0 if response.success else 2
+
+    return _with_node(run)
+
+
 def cmd_demo(args) -> int:
     if args.offline:
         ns = argparse.Namespace(file="paper_sec5", out=args.out, set=[], quiet=False,
@@ -194,6 +245,8 @@ def cmd_demo(args) -> int:
     print_summary(m, [n for n in m if isinstance(m[n], dict) and "false_alarms" in m[n]])
     for p in result.paths:
         print(f"wrote {p}")
+    print(f"logs (one per process): {result.logs}\nfault-event log: {result.event_log}\n"
+          f"state snapshots: {result.state_dir}")
     return 0
 
 
@@ -255,22 +308,55 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
     p.set_defaults(func=cmd_calibrate)
 
-    p = sub.add_parser("module", help="run one joint_module node")
+    p = sub.add_parser(
+        "module", help="run one joint_module node",
+        description="Run one joint_module node (ros2 run mrr_ftc joint_module). Its state "
+        f"snapshot (estimates, latched flag) goes to {STATE_HELP_DIR}/{STATE_FILE} and "
+        f"its fault-event log to {STATE_HELP_DIR}/{EVENT_LOG}; started again with the "
+        "same folder, the module resumes from the snapshot. Any node parameter can follow "
+        "--ros-args (-p name:=value); a name the node does not declare is refused.",
+        epilog="example: mrr module m2 --params-file paper_sec5 --ros-args -p "
+               "record_period:=0.01")
     p.add_argument("name", help="module name, e.g. m2 (node /mrr/m2/joint_module)")
-    p.add_argument("--params-file", help="ROS params file (path or name under config/)")
+    p.add_argument("--params-file", help="ROS params file: a path, or a name under "
+                                         "config/params (e.g. paper_sec5)")
     p.add_argument("--sim-time", action="store_true", help="use_sim_time:=true")
+    p.add_argument("--state-dir", metavar="DIR",
+                   help=f"folder of the state file and the fault-event log (default "
+                        f"{STATE_HELP_DIR}, relative to the working folder)")
+    p.add_argument("--no-state", action="store_true",
+                   help="no state file and no event log: a restart starts afresh")
     p.set_defaults(func=cmd_module, ros=True)
 
-    p = sub.add_parser("bridge", help="run the sim_bridge node")
-    p.add_argument("--scenario", default="paper_sec5", help="scenario (default paper_sec5)")
-    p.add_argument("--mode", choices=MODES)
+    p = sub.add_parser(
+        "bridge", help="run the sim_bridge node",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=textwrap.fill(
+            "Run the sim_bridge node (ros2 run mrr_ftc sim_bridge): it waits for the "
+            "scenario's modules (start_timeout), steps the simulation, logs a progress line "
+            "every progress_period and, at the end of the run, its summary ('done: ...'). "
+            "Then it exits (status 0) unless --stay-up.", HELP_WIDTH),
+        epilog=bridge_parameters_text())
+    p.add_argument("--scenario", default="paper_sec5",
+                   help="scenario: a path, or a name under config/scenarios (default "
+                        "paper_sec5)")
+    p.add_argument("--mode", choices=MODES, help=MODE_HELP)
     p.add_argument("--policy", choices=POLICIES,
-                   help="what a module whose node dies becomes")
+                   help="what the joint of a module whose node dies becomes (default brake)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="simulated seconds to run (default: the scenario's duration)")
+    p.add_argument("--stay-up", action="store_true",
+                   help="stay up after the run's summary (exit_on_done:=false), e.g. for "
+                        "mrr topic/node after the run")
     p.set_defaults(func=cmd_bridge, ros=True)
 
-    p = sub.add_parser("topic", help="list topics or echo one")
-    p.add_argument("action", choices=("list", "echo"))
-    p.add_argument("topic", nargs="?")
+    p = sub.add_parser("topic", help="list the topics, or print the messages of one",
+                       description="list: the topics of the ROS graph (after --wait of "
+                       "discovery). echo TOPIC: print its messages as ros2 topic echo does, "
+                       "each preceded by a '# received' comment with the wall-clock time; a "
+                       "latched topic (fault) shows its current value at once.")
+    p.add_argument("action", choices=("list", "echo"), help="list or echo")
+    p.add_argument("topic", nargs="?", help="echo: the topic, e.g. /mrr/m1/fault")
     p.add_argument("--count", type=int, default=0, help="stop after N messages (echo)")
     p.add_argument("--wait", type=float, default=1.5, help="discovery time in s")
     p.add_argument("-t", "--show-types", action="store_true", help="list: with types")
@@ -281,14 +367,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait", type=float, default=1.5, help="discovery time in s")
     p.set_defaults(func=cmd_node, ros=True)
 
-    p = sub.add_parser("fault", help="set a module's actuator effectiveness in the bridge")
-    p.add_argument("module")
+    p = sub.add_parser("fault", help="set a module's actuator effectiveness in the bridge",
+                       description="Inject an actuator fault into the running simulation: "
+                       "the bridge parameter fault.MODULE (K_tau) is set, applied at the next "
+                       "step. 1 = healthy, 0.5 = half the torque, 0 = failed.")
+    p.add_argument("module", help="module name, e.g. m1")
     p.add_argument("effectiveness", type=float, help="K_tau in [0, 1]")
     p.set_defaults(func=cmd_fault, ros=True)
 
     p = sub.add_parser("payload", help="set the tip payload in the bridge")
     p.add_argument("mass", type=float, help="kg")
     p.set_defaults(func=cmd_payload, ros=True)
+
+    p = sub.add_parser("reset", help="acknowledge a module's latched fault (its ~/reset_fault "
+                                     "service)",
+                       description="Clear the latched fault flag of a running module: logged "
+                       "in its fault-event log and state file. Refused (exit status 2, with "
+                       "the reason) while its residual is above the threshold.")
+    p.add_argument("module", help="module name, e.g. m1")
+    p.add_argument("--wait", type=float, default=10.0,
+                   help="how long to wait for the service in s (default 10)")
+    p.set_defaults(func=cmd_reset, ros=True)
 
     p = sub.add_parser("params", help="write the joint_module params file of a scenario")
     scenario_args(p)
@@ -303,9 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", choices=POLICIES, default="brake")
     p.add_argument("--rate", type=float, choices=(500.0, 1000.0), default=1000.0,
                    help="control rate in Hz (the paper's 1000, or 500)")
-    p.add_argument("--mode", choices=MODES, default="lockstep",
-                   help="lockstep: every step waits for every live module; realtime: the "
-                        "bridge steps on the wall clock (a live run)")
+    p.add_argument("--mode", choices=MODES, default="lockstep", help=MODE_HELP)
     p.add_argument("--offline", action="store_true", help="the same scenario without ROS")
     p.set_defaults(func=cmd_demo)
 
