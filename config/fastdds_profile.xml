@@ -22,10 +22,23 @@
      next heartbeat makes it ask for them: with the default, a lockstep bridge started under
      running modules lost its first 3 s (6 steps timed out, measured), with 50 ms it does
      not.
+  3. Participants announce themselves every 250 ms instead of Fast DDS's 3 s. A new process
+     (`mrr node list`, a restarted module) was otherwise often found only at the next
+     periodic announcement: a fresh node saw a running /mrr/sim_bridge after 0.8-3.5 s
+     (7 tries), with this 0.02-0.14 s (5 tries). The lease (how long a silent participant
+     is kept) stays Fast DDS's default.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="mrr_ftc_udp_participant" is_default_profile="true">
     <rtps>
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement>
+            <sec>0</sec>
+            <nanosec>250000000</nanosec>
+          </leaseAnnouncement>
+        </discovery_config>
+      </builtin>
       <defaultUnicastLocatorList>
         <locator>
           <udpv4>

@@ -42,9 +42,10 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from mrr_ftc_nodes import cdr, node_main, protocol, ros_params
 from mrr_ftc_nodes.core import status as st
@@ -65,11 +66,18 @@ from mrr_sim_bridge.bridge_params import (
 from mrr_sim_bridge.bridge_records import Phase, StepSamples
 from mrr_sim_bridge.closed_loop import EVENT_TOL_S
 from mrr_sim_bridge.live_set import LiveSet
+from mrr_sim_bridge.physics.urdf import build_urdf, joint_name
 
 NODE_NAME = "sim_bridge"
 NAMESPACE = protocol.NAMESPACE_ROOT
 CLOCK_TOPIC = "/clock"
 CLOCK_QOS = QoSProfile(depth=1)
+# For robot_state_publisher and RViz: the simulated truth of every joint, published with
+# /clock (not every step), and the chain's URDF, latched for late subscribers.
+JOINT_STATES_TOPIC = "/joint_states"
+ROBOT_DESCRIPTION_TOPIC = "/robot_description"
+DESCRIPTION_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TICK_S = 0.01            # housekeeping timer: start, step_timeout, live-set polling
 DIAG_PERIOD_S = 1.0
 BATCH_STEPS = 64         # steps one callback may take when nothing has to be awaited
@@ -122,6 +130,14 @@ class BridgeNode(Node):
                                                 event_callbacks=quiet)
         self._diag_pub = self.create_publisher(DiagnosticArray, protocol.DIAGNOSTICS, 10,
                                                event_callbacks=quiet)
+        self._joints_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, 10,
+                                                 event_callbacks=quiet)
+        self._joints_bytes: cdr.JointStateTemplate | None = None
+        self._description_pub = self.create_publisher(String, ROBOT_DESCRIPTION_TOPIC,
+                                                      DESCRIPTION_QOS, event_callbacks=quiet)
+        self._description_pub.publish(String(data=build_urdf(
+            [m.hardware for m in self.scenario.modules], self.scenario.payload_mass,
+            visual=True)))
         self.lean_group = LeanGroup()
         self._enc_pub, self._tq_pub, self._cmd_sub = {}, {}, {}
         self._enc_bytes, self._tq_bytes = {}, {}
@@ -350,6 +366,7 @@ class BridgeNode(Node):
                 or t - self._clock_t >= self.clock_period - EVENT_TOL_S:
             self._clock_pub.publish(cdr.encode_clock(sec, nanosec))
             self._clock_t = t
+            self._publish_joint_states(sec, nanosec)
         for s in step.samples:
             if s.encoder:
                 self._enc_pub[s.name].publish(
@@ -358,6 +375,20 @@ class BridgeNode(Node):
                 self._tq_pub[s.name].publish(self._tq_bytes[s.name].pack(sec, nanosec,
                                                                          tz=s.tau_s))
         return step
+
+    def _publish_joint_states(self, sec: int, nanosec: int) -> None:
+        """/joint_states: position, velocity and joint torque tau_J of every joint still in
+        the plant (URDF joint names), the truth rather than the sensors."""
+        plant = self.core.plant
+        if plant is None:
+            return
+        q, qdot, tau_j = plant.true_state()
+        layout = self._joints_bytes
+        if layout is None or len(layout.names) != len(q):     # a new plant after a detach
+            n = len(q)
+            layout = self._joints_bytes = cdr.JointStateTemplate(
+                "", [joint_name(k) for k in range(n)], n, n, n)
+        self._joints_pub.publish(layout.pack(sec, nanosec, q, qdot, tau_j))
 
     def _advance(self, force: bool = False) -> None:
         """Lockstep: finish the current step if complete (or forced by the timeout) and begin

@@ -3,8 +3,10 @@ install, plus the offline tools.
 
     mrr module NAME [--params-file F]    run one joint_module node (ros2 run mrr_ftc joint_module)
     mrr bridge [--scenario F]            run the sim_bridge node (ros2 run mrr_ftc sim_bridge)
-    mrr topic list | echo TOPIC [--count N]
-    mrr node list
+    mrr up SCENARIO [--only m1,m2]       the bridge and the modules, one run folder
+    mrr topic list | echo TOPIC | hz TOPIC | info TOPIC
+    mrr node list | info NODE
+    mrr param list | get | set NODE [NAME [VALUE]]
     mrr fault MODULE K                   set a module's actuator effectiveness in the bridge
     mrr payload KG                       set the tip payload in the bridge
     mrr scenario FILE.yaml --out DIR     run a scenario offline (no ROS), write results
@@ -33,9 +35,8 @@ from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import baselines, bridge_node, calibration, campaign, runner, scenario
 from mrr_sim_bridge.scenario_files import load_scenario_raw, resolve_config
-from mrr_sim_bridge.tools import demo, ros_graph
-
-BRIDGE_NODE = "/mrr/sim_bridge"
+from mrr_sim_bridge.tools import demo, param_client, ros_graph, topic_hz, up
+from mrr_sim_bridge.tools.ros_graph import BRIDGE_NODE
 
 
 def print_summary(metrics: dict, names, out=sys.stdout) -> None:
@@ -126,12 +127,20 @@ def _with_node(fn):
 def cmd_topic(args, _ros_args) -> int:
     def run(node):
         if args.action == "list":
-            for line in ros_graph.topic_list(node, args.wait, with_types=args.show_types):
-                print(line)
+            lines = ros_graph.topic_list(node, args.wait, with_types=args.show_types)
+        elif args.action == "info":
+            lines = ros_graph.topic_info(node, args.topic, args.wait)
+        elif args.action == "hz":
+            topic_hz.measure(node, args.topic, duration=args.duration, wait=args.wait,
+                             window=args.window)
             return 0
-        if not args.topic:
-            raise ConfigError("topic echo: give a TOPIC, e.g. /mrr/m1/fault")
-        ros_graph.echo(node, args.topic, args.count, wait=max(args.wait, 10.0))
+        else:
+            bounded = args.wait is not None
+            ros_graph.echo(node, args.topic, args.count, wait=args.wait if bounded else 10.0,
+                           first_within=args.wait)
+            return 0
+        for line in lines:
+            print(line)
         return 0
 
     return _with_node(run)
@@ -139,8 +148,40 @@ def cmd_topic(args, _ros_args) -> int:
 
 def cmd_node(args, _ros_args) -> int:
     def run(node):
-        for name in ros_graph.node_list(node, args.wait):
-            print(name)
+        if args.action == "info":
+            lines = ros_graph.node_info(node, ros_graph.resolve_node(args.node), args.wait)
+        else:
+            lines = ros_graph.node_list(node, args.wait)
+        for line in lines:
+            print(line)
+        return 0
+
+    return _with_node(run)
+
+
+def cmd_param(args, _ros_args) -> int:
+    target = ros_graph.resolve_node(args.node)
+
+    def run(node):
+        if args.action == "list":
+            for name in param_client.list_parameters(node, target, args.timeout):
+                print(name)
+            return 0
+        if not args.name:
+            raise ConfigError(f"param {args.action}: give a parameter NAME "
+                              f"(mrr param list {args.node} lists them)")
+        if args.action == "get":
+            value = param_client.get_parameters(node, target, [args.name], args.timeout)
+            print(ros_graph.value_text(value[args.name]))
+            return 0
+        if args.value is None:
+            raise ConfigError(f"param set: give a VALUE for {args.name}")
+        ok, reason, value = param_client.set_from_text(node, target, args.name, args.value,
+                                                       args.timeout)
+        if not ok:
+            print(f"mrr: error: {args.name} refused by {target}: {reason}", file=sys.stderr)
+            return 2
+        print(f"{args.name} = {ros_graph.value_text(value)} set on {target}")
         return 0
 
     return _with_node(run)
@@ -148,7 +189,7 @@ def cmd_node(args, _ros_args) -> int:
 
 def _set_bridge(values: dict) -> int:
     def run(node):
-        results = ros_graph.set_parameters(node, BRIDGE_NODE, values)
+        results = param_client.set_parameters(node, BRIDGE_NODE, values)
         failed = [(name, r.reason) for name, r in zip(values, results, strict=True)
                   if not r.successful]
         for name, reason in failed:
@@ -248,18 +289,74 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what a module whose node dies becomes")
     p.set_defaults(func=cmd_bridge, ros=True)
 
-    p = sub.add_parser("topic", help="list topics or echo one")
-    p.add_argument("action", choices=("list", "echo"))
-    p.add_argument("topic", nargs="?")
-    p.add_argument("--count", type=int, default=0, help="stop after N messages (echo)")
-    p.add_argument("--wait", type=float, default=1.5, help="discovery time in s")
-    p.add_argument("-t", "--show-types", action="store_true", help="list: with types")
+    settle_help = (f"longest wait for the ROS graph to settle (no node appearing for "
+                   f"{ros_graph.SETTLE_S:g} s) in s (default {ros_graph.DISCOVERY_S:g})")
+    p = sub.add_parser("topic", help="the topics of the ROS graph: list, echo, hz, info")
+    actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")
+    a = actions.add_parser("list", help="every topic in the graph")
+    a.add_argument("-t", "--show-types", action="store_true", help="with their types")
+    a.add_argument("--wait", type=float, default=ros_graph.DISCOVERY_S, help=settle_help)
+    a = actions.add_parser("echo", help="print a topic's messages as YAML (a latched topic "
+                                        "such as /mrr/m1/fault shows its current value)")
+    a.add_argument("topic", help="topic name, e.g. /mrr/m1/fault")
+    a.add_argument("--count", type=int, default=0,
+                   help="stop after N messages (default 0: until Ctrl-C)")
+    a.add_argument("--wait", type=float, default=None,
+                   help="give up (exit status 1) when no message arrived within this many "
+                        "s (default: wait up to 10 s for a publisher, then for messages "
+                        "without limit)")
+    a = actions.add_parser("hz", help="the rate a topic's messages arrive at (wall clock)")
+    a.add_argument("topic", help="topic name, e.g. /mrr/m1/encoder")
+    a.add_argument("--duration", type=float, default=0.0,
+                   help="stop after this many s of measuring (default 0: until Ctrl-C)")
+    a.add_argument("--window", type=int, default=topic_hz.WINDOW,
+                   help=f"statistics over the last N messages (default {topic_hz.WINDOW})")
+    a.add_argument("--wait", type=float, default=10.0,
+                   help="longest wait for a publisher in s (default 10)")
+    a = actions.add_parser("info", help="a topic's type, publishers and subscriptions with "
+                                        "their nodes and QoS")
+    a.add_argument("topic", help="topic name, e.g. /mrr/m1/command")
+    a.add_argument("--wait", type=float, default=ros_graph.DISCOVERY_S,
+                   help="longest wait for the topic to appear in s (default "
+                        f"{ros_graph.DISCOVERY_S:g})")
     p.set_defaults(func=cmd_topic, ros=True)
 
-    p = sub.add_parser("node", help="list nodes")
-    p.add_argument("action", choices=("list",))
-    p.add_argument("--wait", type=float, default=1.5, help="discovery time in s")
+    node_help = ("node name: /mrr/m1/joint_module, or m1 for a module and sim_bridge for "
+                 "the bridge")
+    p = sub.add_parser("node", help="the nodes of the ROS graph: list, info")
+    actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")
+    a = actions.add_parser("list", help="every node in the graph")
+    a.add_argument("--wait", type=float, default=ros_graph.DISCOVERY_S, help=settle_help)
+    a = actions.add_parser("info", help="a node's subscriptions, publishers, services and "
+                                        "clients")
+    a.add_argument("node", help=node_help)
+    a.add_argument("--wait", type=float, default=ros_graph.DISCOVERY_S,
+                   help="longest wait for the node to appear in s (default "
+                        f"{ros_graph.DISCOVERY_S:g})")
     p.set_defaults(func=cmd_node, ros=True)
+
+    p = sub.add_parser("param", help="a running node's parameters: list, get, set")
+    actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")
+    for action, text in (("list", "every parameter name of a node"),
+                         ("get", "one parameter's value"),
+                         ("set", "set one parameter (refused with the node's reason)")):
+        a = actions.add_parser(action, help=text)
+        a.add_argument("node", help=node_help)
+        if action != "list":
+            a.add_argument("name", help="parameter name, e.g. detector.threshold")
+        if action == "set":
+            a.add_argument("value", help="the value as YAML: 0.02, true, [1, 2], brake")
+        a.add_argument("--timeout", type=float, default=param_client.SERVICE_TIMEOUT_S,
+                       help="longest wait for the node's parameter service in s (default "
+                            f"{param_client.SERVICE_TIMEOUT_S:g})")
+        a.set_defaults(name=None, value=None)
+    p.set_defaults(func=cmd_param, ros=True)
+
+    p = sub.add_parser("up", help="what a launch file does: the sim_bridge and the modules of "
+                                  "a scenario, their state, fault-event logs and logs in one "
+                                  "run folder, a status line every second; Ctrl-C stops all")
+    up.add_arguments(p)
+    p.set_defaults(func=up.cmd_up)
 
     p = sub.add_parser("fault", help="set a module's actuator effectiveness in the bridge")
     p.add_argument("module")

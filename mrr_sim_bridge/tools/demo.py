@@ -76,21 +76,29 @@ def ros_env() -> dict:
     return env
 
 
-def module_command(name: str, params_file: Path, state_dir: Path) -> list[str]:
+def module_command(name: str, params_file: Path, state_dir: Path,
+                   event_log: Path | None = None) -> list[str]:
+    """A joint_module process with its state file in ``state_dir`` and the fault-event log
+    ``event_log`` (default: ``state_dir/fault_events.jsonl``, shared by the modules)."""
+    event_log = state_dir / "fault_events.jsonl" if event_log is None else event_log
     return [sys.executable, "-m", "mrr_ftc_nodes.joint_module_node", "--ros-args",
             "-p", f"module:={name}", "--params-file", str(params_file),
             "-p", "use_sim_time:=true",
             "-p", f"state_file:={state_dir / f'{name}.state.json'}",
-            "-p", f"event_log:={state_dir / 'fault_events.jsonl'}"]
+            "-p", f"event_log:={event_log}"]
 
 
 CLOCK_PERIOD_S = 0.01    # /clock only times the demo's kill and restart and the log stamps
 
 
-def bridge_command(scenario: Path, policy: str, mode: str = "lockstep") -> list[str]:
+def bridge_command(scenario: Path, policy: str, mode: str = "lockstep",
+                   **params) -> list[str]:
+    """A sim_bridge process; ``params``: more of its parameters (``exit_on_done=True``)."""
+    extra = [a for k, v in params.items()
+             for a in ("-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}")]
     return [sys.executable, "-m", "mrr_sim_bridge.bridge_node", "--ros-args",
             "-p", f"scenario:={scenario}", "-p", f"mode:={mode}",
-            "-p", f"detach_policy:={policy}", "-p", f"clock_period:={CLOCK_PERIOD_S}"]
+            "-p", f"detach_policy:={policy}", "-p", f"clock_period:={CLOCK_PERIOD_S}", *extra]
 
 
 class DemoMonitor(Node):
