@@ -6,7 +6,7 @@ PYTHON      ?= python3
 BIN         := $(VENV)/bin
 STAMP       := $(VENV)/.mrr_ftc-installed
 SOURCES     := setup.py setup.cfg package.xml requirements.txt resource/mrr_ftc \
-               $(shell find mrr_ftc_nodes mrr_sim_bridge config -type f -not -name '*.pyc' 2>/dev/null)
+               $(shell find mrr_ftc_nodes mrr_sim_bridge config launch -type f -not -name '*.pyc' 2>/dev/null)
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))

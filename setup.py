@@ -29,6 +29,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/launch", ["launch/mrr_up.launch.py"]),
         *_tree("config"),
     ],
     install_requires=["setuptools"],

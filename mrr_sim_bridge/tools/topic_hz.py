@@ -2,10 +2,12 @@
 prints it (average rate, min/max/std of the intervals over a window of recent messages).
 
 :class:`RateWindow` is the arithmetic (plain Python, steady-clock arrival times);
-:func:`measure` subscribes with QoS matched to the publishers, taking the messages as raw
-bytes (nothing is deserialized) and best effort (a reader that falls behind is not served
-again by the publisher, so measuring a lockstep stream does not slow the run), and prints
-one report per ``period`` of wall time.
+:func:`measure` subscribes best effort (a reader that falls behind is not served again by
+the publisher, so measuring a lockstep stream does not slow the run) and takes the messages
+as raw bytes (nothing is deserialized) on a :class:`~mrr_ftc_nodes.lean_loop.LeanLoop`, the
+nodes' own per-step wait set: served by the executor one callback per ``spin_once``, a
+1 kHz stream read as 262 Hz on a loaded machine. It prints one report per ``period`` of
+wall time.
 """
 from __future__ import annotations
 
@@ -15,9 +17,11 @@ import time
 from collections import deque
 
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from mrr_ftc_nodes.lean_loop import LeanGroup, LeanLoop
 from mrr_sim_bridge.tools.ros_graph import message_class
 
 WINDOW = 10000          # arrivals kept, as ros2 topic hz's default window
@@ -69,21 +73,29 @@ def measure(node: Node, topic: str, *, duration: float = 0.0, wait: float = 10.0
     if not types:
         raise LookupError(f"{topic}: no publisher found within {wait:g} s")
     rates = RateWindow(window)
+    group = LeanGroup()
     node.create_subscription(message_class(types[0]), topic,
                              lambda _data: rates.add(time.monotonic()),
                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT),
-                             raw=True)
+                             callback_group=group, raw=True)
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
     start = time.monotonic()
-    next_report = start + period
-    last = None
-    while rclpy.ok(context=node.context):
+    next_report = [start + period]
+
+    def stop() -> bool:
         now = time.monotonic()
-        if duration and now - start >= duration:
-            break
-        if now >= next_report:
-            last = rates.stats()
-            print(format_stats(last), file=out, flush=True)
-            next_report += period
-        rclpy.spin_once(node, timeout_sec=min(0.05, max(0.0, next_report - now)))
+        if now >= next_report[0]:
+            print(format_stats(rates.stats()), file=out, flush=True)
+            next_report[0] += period
+        return bool(duration) and now - start >= duration
+
+    try:
+        LeanLoop(node, group, executor).run(stop=stop)
+    finally:
+        executor.remove_node(node)
     last = rates.stats()
+    if duration:
+        print(f"over {time.monotonic() - start:.1f} s: {rates.count} messages", file=out)
+        print(format_stats(last), file=out, flush=True)
     return last

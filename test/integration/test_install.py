@@ -10,7 +10,7 @@ import pytest
 from ament_index_python.packages import get_package_share_directory
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGE_FILES = ["package.xml", "setup.py", "setup.cfg", "resource", "mrr_ftc_nodes",
+PACKAGE_FILES = ["package.xml", "setup.py", "setup.cfg", "resource", "mrr_ftc_nodes", "launch",
                  "mrr_sim_bridge", "config", "README.md"]
 
 
@@ -39,6 +39,7 @@ def test_colcon_build_installs_the_executables_for_ros2_run(colcon_install):
     assert (colcon_install / "share/mrr_ftc/package.xml").exists()
     assert (colcon_install / "share/ament_index/resource_index/packages/mrr_ftc").exists()
     assert (colcon_install / "share/mrr_ftc/config/scenarios/paper_sec5.yaml").exists()
+    assert (colcon_install / "share/mrr_ftc/launch/mrr_up.launch.py").exists()
 
 
 def test_colcon_built_joint_module_refuses_a_bad_parameter(colcon_install):
