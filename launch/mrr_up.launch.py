@@ -66,21 +66,20 @@ def _nodes(context):
     return actions
 
 
+ARGUMENTS = (   # name, default, description
+    ("scenario", "", "scenario YAML (default: Section V, installed)"),
+    ("params_file", "", "joint_module params file (default: Section V)"),
+    ("modules", "m1,m2,m3", "modules started here, comma separated"),
+    ("mode", "lockstep", "lockstep | realtime"),
+    ("detach_policy", "brake", "brake | limp | detach"),
+    ("run_dir", "results/launch", "state files and fault-event logs in run_dir/state"),
+    ("robot_state_publisher", "false", "true: start robot_state_publisher (TF for RViz)"),
+)
+
+
 def generate_launch_description():
     return LaunchDescription([
-        DeclareLaunchArgument("scenario", default_value="",
-                              description="scenario YAML (default: Section V, installed)"),
-        DeclareLaunchArgument("params_file", default_value="",
-                              description="joint_module params file (default: Section V)"),
-        DeclareLaunchArgument("modules", default_value="m1,m2,m3",
-                              description="modules started here, comma separated"),
-        DeclareLaunchArgument("mode", default_value="lockstep",
-                              description="lockstep | realtime"),
-        DeclareLaunchArgument("detach_policy", default_value="brake",
-                              description="brake | limp | detach"),
-        DeclareLaunchArgument("run_dir", default_value="results/launch",
-                              description="state files and fault-event logs in run_dir/state"),
-        DeclareLaunchArgument("robot_state_publisher", default_value="false",
-                              description="true: start robot_state_publisher (TF for RViz)"),
+        *(DeclareLaunchArgument(name, default_value=default, description=text)
+          for name, default, text in ARGUMENTS),
         OpaqueFunction(function=_nodes),
     ])

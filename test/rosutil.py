@@ -12,9 +12,13 @@ import time
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from mrr_ftc_nodes.core.latency import LatencyConfig, set_fifo
+from mrr_sim_bridge import scenario
+from mrr_sim_bridge.bridge_node import BridgeNode
+from mrr_sim_bridge.scenario_files import resolve_config
 
 
 @contextlib.contextmanager
@@ -68,3 +72,12 @@ def domain_for(offset: int) -> int:
     different domains get shifted sets. Kept in 1..101: higher domains put DDS ports into
     Linux's ephemeral port range (ROS 2 documentation), where they can collide."""
     return 1 + (_RUN_DOMAIN * 7 + offset) % 101
+
+
+def idle_bridge(context, **changes):
+    """A BridgeNode on Section V for an hour of simulated time without events that starts at
+    once without module nodes (it steps the braked chain); ``changes``: scenario fields."""
+    raw = scenario.load_raw(resolve_config("paper_sec5"))
+    raw.update(duration=3600.0, events=[], **changes)
+    return BridgeNode(scenario=scenario.from_dict(raw), context=context,
+                      parameter_overrides=[Parameter("start_timeout", value=0.01)])

@@ -129,20 +129,26 @@ class Children:
         return out
 
     def stop_all(self, timeout: float) -> dict[str, int]:
-        """SIGINT to every running child, SIGKILL to those still running after ``timeout``
-        s; returns each one's exit status (negative: the signal that ended it)."""
-        running = [p for p in self.procs.values() if p.poll() is None]
-        for proc in running:
-            with contextlib.suppress(ProcessLookupError):
-                proc.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + timeout
-        for proc in running:
-            try:
-                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        """:func:`stop_processes` on every child; each one's exit status (negative: the
+        signal that ended it)."""
+        stop_processes(list(self.procs.values()), timeout)
         return {name: proc.returncode for name, proc in self.procs.items()}
+
+
+def stop_processes(procs: list[subprocess.Popen], timeout: float = STOP_TIMEOUT_S) -> None:
+    """SIGINT to every one still running, SIGKILL to those still running ``timeout`` s
+    later; all of them reaped."""
+    running = [p for p in procs if p.poll() is None]
+    for proc in running:
+        with contextlib.suppress(ProcessLookupError):
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    for proc in running:
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 class StatusMonitor(Node):

@@ -4,25 +4,17 @@ with every joint of the URDF and the simulated truth."""
 import xml.etree.ElementTree as ET
 
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from mrr_sim_bridge import scenario
-from mrr_sim_bridge.bridge_node import DESCRIPTION_QOS, BridgeNode
-from mrr_sim_bridge.scenario_files import resolve_config
-from test.rosutil import domain_for, ros_context, spin_until
+from mrr_sim_bridge.bridge_node import DESCRIPTION_QOS
+from test.rosutil import domain_for, idle_bridge, ros_context, spin_until
 
 
 def test_late_subscriber_gets_the_urdf_and_joint_states_carry_the_truth(monkeypatch):
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(89)))
-    raw = scenario.load_raw(resolve_config("paper_sec5"))
-    raw.update(duration=3600.0, events=[])
-    scen = scenario.from_dict(raw)
     with ros_context() as (ctx, ex):
-        # no module nodes: the bridge starts at once and steps the braked chain
-        bridge = BridgeNode(scenario=scen, context=ctx, parameter_overrides=[
-            Parameter("start_timeout", value=0.01)])
+        bridge = idle_bridge(ctx)
         ex.add_node(bridge)
         late = Node("late_viewer", context=ctx)
         try:

@@ -3,15 +3,8 @@ run-time parameters, the change reaches the plant at the next step, and refused 
 a non-zero exit status with the reason."""
 import subprocess
 import sys
-from pathlib import Path
 
-from rclpy.parameter import Parameter
-
-from mrr_sim_bridge import scenario
-from mrr_sim_bridge.bridge_node import BridgeNode
-from test.rosutil import domain_for, ros_context, spin_until
-
-ROOT = Path(__file__).resolve().parents[2]
+from test.rosutil import domain_for, idle_bridge, ros_context, spin_until
 
 
 def run_cli(ex, *args):
@@ -25,13 +18,8 @@ def run_cli(ex, *args):
 
 def test_mrr_fault_and_payload_reach_the_running_bridge(monkeypatch):
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(16)))
-    raw = scenario.load_raw(ROOT / "config/scenarios/paper_sec5.yaml")
-    raw.update(duration=3600.0, events=[])
-    scen = scenario.from_dict(raw)
     with ros_context() as (ctx, ex):
-        # no module nodes: the bridge starts at once and steps the braked chain
-        bridge = BridgeNode(scenario=scen, context=ctx, parameter_overrides=[
-            Parameter("start_timeout", value=0.01)])
+        bridge = idle_bridge(ctx)     # no module nodes: it steps the braked chain at once
         ex.add_node(bridge)
         try:
             assert spin_until(ex, lambda: bridge.core.k > 10, timeout=30.0)

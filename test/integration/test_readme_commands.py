@@ -12,7 +12,6 @@ import os
 import re
 import shlex
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -22,6 +21,7 @@ import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
 
+from mrr_sim_bridge.tools.up import stop_processes
 from test.rosutil import domain_for
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -108,15 +108,7 @@ def test_readme_commands_run_as_written(tmp_path):
                 run(command)
         assert all(p.poll() is None for p in background), "a background line ended"
     finally:
-        for proc in background:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        for proc in background:
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_processes(background, timeout=10.0)
     failed = {c: r for c, r in results.items() if r[0] != 0}
     assert not failed, failed
     assert set(results) == {c for c in commands if not c.startswith(BACKGROUND)}
