@@ -1,7 +1,9 @@
 """ROS 2 simulation bridge node ``/mrr/sim_bridge``: the chain physics behind the module topics.
 
 Publishes ``/clock`` and, per attached module ``m``, ``/mrr/<m>/encoder`` and
-``/mrr/<m>/torque`` stamped with t_k = k dt; subscribes ``/mrr/<m>/command``
+``/mrr/<m>/torque`` stamped with t_k = k dt; for RViz and robot_state_publisher also
+``/joint_states`` (every joint's true position, velocity and tau_J, with each ``/clock``) and
+``/robot_description`` (the chain's URDF, transient local); subscribes ``/mrr/<m>/command``
 (``protocol.COMMAND_QOS``, liveliness-changed events) and steps the plant of
 :class:`~mrr_sim_bridge.bridge_core.BridgeCore`, which holds all the logic (lockstep /
 realtime step state machine, counters, detach policies). The shell here only moves messages:
