@@ -24,6 +24,7 @@
   <exec_depend>python3-jsonschema</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-zstandard</exec_depend>
   <!-- pybullet has no rosdep key on every platform; it is pinned in requirements.txt -->
   <exec_depend>python3-pybullet</exec_depend>
 

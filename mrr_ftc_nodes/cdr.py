@@ -346,6 +346,12 @@ class JointStateTemplate:
             segments.extend((_f64(n) if n else _EMPTY, off))
         self._segments = tuple(segments)
 
+    @property
+    def array_offsets(self) -> tuple[int, int, int]:
+        """Byte offsets of the position, velocity and effort values in the message (the
+        stamp's sec and nanosec sit at 4 and 8), for writers that fill many at once."""
+        return self._segments[1], self._segments[3], self._segments[5]
+
     def pack(self, sec: int, nanosec: int, position: Sequence[float] = (),
              velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> bytes:
         """The message with this stamp and these values (each array of the template's
@@ -391,6 +397,11 @@ class WrenchStampedTemplate:
         self._off = len(head)
         self._buf = head + bytes(_WRENCH.size)
         self.size = len(self._buf)
+
+    @property
+    def wrench_offset(self) -> int:
+        """Byte offset of force.x; force y, z and torque x, y, z follow, 8 bytes each."""
+        return self._off
 
     def pack(self, sec: int, nanosec: int, fx: float = 0.0, fy: float = 0.0, fz: float = 0.0,
              tx: float = 0.0, ty: float = 0.0, tz: float = 0.0) -> bytes:

@@ -15,21 +15,26 @@ import numpy as np
 
 RESERVED_KEYS = ("duration_s", "control_rate_hz", "wall_time_s", "scenario")
 CHANNELS = ("q", "q_d", "residual", "fault", "tau_c", "tau_s", "k_true", "k_hat")
+# measured velocity: kept for recordings (the encoder topic of an MCAP file), not in the CSV
+QDOT = "qdot"
 FALSE_ALARM_WINDOW_S = 1.0
 
 
 class Recorder:
-    """Preallocated per-control-step arrays of every module's channels."""
+    """Preallocated per-control-step arrays of every module's channels (and of the
+    measured velocity :data:`QDOT`, NaN unless given)."""
 
     def __init__(self, names: Sequence[str], capacity: int):
         self.names = tuple(names)
         self.t = np.full(capacity, np.nan)
-        self.data = {name: {ch: np.full(capacity, np.nan) for ch in CHANNELS}
+        self.data = {name: {ch: np.full(capacity, np.nan) for ch in (*CHANNELS, QDOT)}
                      for name in self.names}
         self.size = 0
 
-    def add(self, t: float, values: dict[str, Sequence[float]]) -> None:
-        """Append one sample: ``values[name]`` in :data:`CHANNELS` order."""
+    def add(self, t: float, values: dict[str, Sequence[float]],
+            qdot: Sequence[float] | None = None) -> None:
+        """Append one sample: ``values[name]`` in :data:`CHANNELS` order; ``qdot``: the
+        measured velocity of every module, in ``names`` order."""
         k = self.size
         if k >= self.t.size:
             self._grow()
@@ -38,13 +43,16 @@ class Recorder:
             channels = self.data[name]
             for ch, v in zip(CHANNELS, row, strict=True):
                 channels[ch][k] = v
+        if qdot is not None:
+            for name, v in zip(self.names, qdot, strict=True):
+                self.data[name][QDOT][k] = v
         self.size = k + 1
 
     def _grow(self) -> None:
         extra = max(1024, self.t.size)
         self.t = np.concatenate([self.t, np.full(extra, np.nan)])
         for channels in self.data.values():
-            for ch in CHANNELS:
+            for ch in (*CHANNELS, QDOT):
                 channels[ch] = np.concatenate([channels[ch], np.full(extra, np.nan)])
 
     def series(self, name: str, channel: str) -> np.ndarray:

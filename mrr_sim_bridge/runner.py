@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from mrr_ftc_nodes.core.module import JointModuleCore
@@ -24,6 +24,7 @@ from mrr_sim_bridge import closed_loop
 from mrr_sim_bridge.closed_loop import StepGrid
 from mrr_sim_bridge.loss import LossChannel
 from mrr_sim_bridge.report import Recorder, compute_metrics, write_outputs
+from mrr_sim_bridge.run_recording import STATUS_PERIOD_S, write_mcap
 from mrr_sim_bridge.scenario import Scenario
 
 
@@ -36,6 +37,7 @@ class RunResult:
     metrics: dict
     cores: list[JointModuleCore]
     paths: list[Path]
+    statuses: list = field(default_factory=list)   # (t, [Status per module]), see below
 
 
 def build_cores(scenario: Scenario) -> list[JointModuleCore]:
@@ -57,8 +59,12 @@ def onsets_of(scenario: Scenario) -> dict[str, list[float]]:
 
 def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
         plots: bool = True, csv_rate: float = 200.0,
-        on_step: Callable[[int, float], None] | None = None) -> RunResult:
-    """Run a scenario offline; write metrics, time series and plots into ``out`` if given.
+        on_step: Callable[[int, float], None] | None = None, mcap: bool = False) -> RunResult:
+    """Run a scenario offline; write metrics, time series and plots into ``out`` if given,
+    and with ``mcap`` the run as ROS topics in ``out/run.mcap``
+    (:mod:`mrr_sim_bridge.run_recording`). The modules' statuses (what their nodes put on
+    ``/diagnostics``) are kept every ``STATUS_PERIOD_S`` and at each flag change when
+    ``mcap`` is set.
 
     Scenarios with an ``evaluation`` block (a baseline controller or detector) are run by
     :func:`mrr_sim_bridge.baselines.run`; this is the decentralised scheme alone."""
@@ -71,6 +77,8 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
     loss = LossChannel(scenario.message_loss, names)
     held = [0.0] * len(names)                  # command on each actuator
     last = [(0.0, 0.0, 1.0)] * len(names)      # residual, flag, k_hat of each module's last step
+    statuses: list = []
+    next_status = [0.0]
 
     def control(k: int, t: float, samples: list, k_true: list[float]) -> list[float]:
         drops = loss.draw()
@@ -86,7 +94,15 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
                     held[i] = o.tau_c
             row[names[i]] = (s.q, q_d, last[i][0], last[i][1], held[i], s.tau_s,
                              k_true[i], last[i][2])
-        rec.add(t, row)
+        if mcap:
+            due = t >= next_status[0] - 1e-9
+            flips = rec.size > 0 and any(rec.data[n]["fault"][rec.size - 1] != row[n][3]
+                                         for n in names)
+            if due or flips:
+                statuses.append((t, [core.status() for core in cores]))
+            if due:
+                next_status[0] += STATUS_PERIOD_S
+        rec.add(t, row, [s.qdot for s in samples])
         return list(held)
 
     wall0 = time.perf_counter()
@@ -103,4 +119,6 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
         every = max(1, round(scenario.control_rate / csv_rate)) if csv_rate > 0 else 1
         paths = write_outputs(rec, metrics, Path(out), thresholds=thresholds, onsets=onsets,
                               title=scenario.name, csv_every=every, plots=plots)
-    return RunResult(scenario, rec, metrics, cores, paths)
+        if mcap:
+            paths.append(write_mcap(Path(out) / "run.mcap", scenario, rec, statuses))
+    return RunResult(scenario, rec, metrics, cores, paths, statuses)

@@ -26,7 +26,8 @@ from mrr_sim_bridge.baselines.controllers import (
 from mrr_sim_bridge.baselines.detectors import MomentumObserver, PaperObserver, latched_flag
 from mrr_sim_bridge.baselines.method import CONTROLLERS, DETECTORS, UNITS, Method
 from mrr_sim_bridge.physics.chain_model import ChainModel
-from mrr_sim_bridge.report import Recorder, compute_metrics, write_outputs
+from mrr_sim_bridge.report import QDOT, Recorder, compute_metrics, write_outputs
+from mrr_sim_bridge.run_recording import write_mcap
 from mrr_sim_bridge.scenario import Scenario
 
 
@@ -173,10 +174,11 @@ def thresholds_for(scenario: Scenario, method: Method) -> dict[str, float]:
 
 def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
         plots: bool = True, csv_rate: float = 200.0,
-        on_step: Callable[[int, float], None] | None = None) -> runner.RunResult:
+        on_step: Callable[[int, float], None] | None = None,
+        mcap: bool = False) -> runner.RunResult:
     """:func:`mrr_sim_bridge.runner.run` for a scenario with an ``evaluation`` block: the
     chosen controller closes the loop, the chosen detector's residual and latched flag fill
-    ``residual``/``fault``."""
+    ``residual``/``fault``; ``mcap`` as there, without ``/diagnostics``."""
     method = Method.of(scenario)
     names = scenario.names
     thresholds = thresholds_for(scenario, method)
@@ -193,7 +195,8 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
         for key, values in (("q", trace.q[:, i]), ("q_d", trace.q_d[:, i]),
                             ("residual", residual[:, i]), ("fault", fault),
                             ("tau_c", trace.tau_c[:, i]), ("tau_s", trace.tau_s[:, i]),
-                            ("k_true", trace.k_true[:, i]), ("k_hat", trace.k_hat[:, i])):
+                            ("k_true", trace.k_true[:, i]), ("k_hat", trace.k_hat[:, i]),
+                            (QDOT, trace.qdot[:, i])):
             ch[key][:] = values
     rec.t[:] = trace.t
     rec.size = trace.t.size
@@ -210,4 +213,6 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
         every = max(1, round(scenario.control_rate / csv_rate)) if csv_rate > 0 else 1
         paths = write_outputs(rec, metrics, Path(out), thresholds=thresholds, onsets=onsets,
                               title=title, csv_every=every, plots=plots)
+        if mcap:
+            paths.append(write_mcap(Path(out) / "run.mcap", scenario, rec))
     return runner.RunResult(scenario, rec, metrics, trace.cores, paths)

@@ -8,6 +8,7 @@ install, plus the offline tools.
     mrr fault MODULE K                   set a module's actuator effectiveness in the bridge
     mrr payload KG                       set the tip payload in the bridge
     mrr scenario FILE.yaml --out DIR     run a scenario offline (no ROS), write results
+                         [--mcap]        and the run as ROS topics in DIR/run.mcap
     mrr calibrate FILE.yaml --out FILE   detector thresholds from fault-free variants
     mrr params FILE.yaml --out FILE      joint_module params file of a scenario
     mrr demo                             the main job (see README)
@@ -58,7 +59,7 @@ def cmd_scenario(args) -> int:
     scen = scenario.from_dict(load_scenario_raw(args.file, args.set))
     run = runner.run if scen.evaluation is None else baselines.run
     result = run(scen, Path(args.out), progress=not args.quiet, plots=not args.no_plots,
-                 csv_rate=args.csv_rate)
+                 csv_rate=args.csv_rate, mcap=args.mcap)
     print(f"{scen.name}: {scen.duration:g} s at {scen.control_rate:g} Hz simulated in "
           f"{result.metrics['wall_time_s']:.1f} s")
     print_summary(result.metrics, scen.names)
@@ -177,7 +178,7 @@ def cmd_payload(args, _ros_args) -> int:
 def cmd_demo(args) -> int:
     if args.offline:
         ns = argparse.Namespace(file="paper_sec5", out=args.out, set=[], quiet=False,
-                                no_plots=False, csv_rate=200.0)
+                                no_plots=False, csv_rate=200.0, mcap=False)
         return cmd_scenario(ns)
     thresholds = {1000.0: "paper_sec5.thresholds.yaml", 500.0: "paper_sec5_500hz.thresholds.yaml"}
     plan = demo.DemoPlan(scenario=resolve_config("paper_sec5").resolve(),
@@ -221,6 +222,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--csv-rate", type=float, default=200.0,
                    help="sample rate of timeseries.csv in Hz (0 = every control step)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--mcap", action="store_true",
+                   help="also write run.mcap: the run's ROS topics and the ground truth")
     p.set_defaults(func=cmd_scenario)
 
     p = sub.add_parser("calibrate", help="detector thresholds from fault-free variants")
