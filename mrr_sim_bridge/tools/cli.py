@@ -13,6 +13,7 @@ install, plus the offline tools.
     mrr params FILE.yaml --out FILE      joint_module params file of a scenario
     mrr demo                             the main job (see README)
     mrr campaign [--quick] [--out DIR]   baselines and fault-scenario campaign, report.md
+    mrr record [--out F] [--duration S]  record /mrr/**, /diagnostics, /clock into MCAP
 
 User errors (bad files, bad values) print one line naming the field and exit with status 2;
 no traceback.
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 from pathlib import Path
 
 import rclpy
@@ -34,7 +36,7 @@ from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import baselines, bridge_node, calibration, campaign, runner, scenario
 from mrr_sim_bridge.scenario_files import load_scenario_raw, resolve_config
-from mrr_sim_bridge.tools import demo, ros_graph
+from mrr_sim_bridge.tools import demo, recorder_node, ros_graph
 
 BRIDGE_NODE = "/mrr/sim_bridge"
 
@@ -205,6 +207,14 @@ def cmd_campaign(args) -> int:
     return 0
 
 
+def cmd_record(args, _ros_args) -> int:
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"duration: must be > 0 s, got {args.duration:g}")
+    out = Path(args.out or time.strftime("recording_%Y%m%d_%H%M%S.mcap"))
+    recorder_node.record(out, args.duration)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mrr", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -298,6 +308,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results/campaign", help="output folder")
     p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
     p.set_defaults(func=cmd_campaign)
+
+    p = sub.add_parser("record", help="record /mrr/**, /diagnostics and /clock into MCAP")
+    p.add_argument("--out", help="MCAP file (default recording_<date>_<time>.mcap)")
+    p.add_argument("--duration", type=float, help="stop after S seconds (wall clock)")
+    p.set_defaults(func=cmd_record, ros=True)
     return parser
 
 
