@@ -172,6 +172,23 @@ def thresholds_for(scenario: Scenario, method: Method) -> dict[str, float]:
     return {nm: float(given[nm]) for nm in names}
 
 
+def trace_recorder(trace: Trace, residual: np.ndarray, fault: np.ndarray) -> Recorder:
+    """A closed loop's trace as a :class:`~mrr_sim_bridge.report.Recorder`, with one
+    detector's ``residual`` and ``fault`` flag (arrays steps x modules)."""
+    rec = Recorder(trace.names, trace.t.size)
+    for i, name in enumerate(trace.names):
+        ch = rec.data[name]
+        for key, values in (("q", trace.q[:, i]), ("q_d", trace.q_d[:, i]),
+                            ("residual", residual[:, i]), ("fault", fault[:, i]),
+                            ("tau_c", trace.tau_c[:, i]), ("tau_s", trace.tau_s[:, i]),
+                            ("k_true", trace.k_true[:, i]), ("k_hat", trace.k_hat[:, i]),
+                            (QDOT, trace.qdot[:, i])):
+            ch[key][:] = values
+    rec.t[:] = trace.t
+    rec.size = trace.t.size
+    return rec
+
+
 def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
         plots: bool = True, csv_rate: float = 200.0,
         on_step: Callable[[int, float], None] | None = None,
@@ -187,19 +204,11 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
                      method=method, on_step=on_step, progress=title if progress else None)
     armed_after = runner.armed_after_of(scenario)
     residual = trace.residuals[method.detector]
-    rec = Recorder(names, trace.t.size)
-    for i, name in enumerate(names):
-        ch = rec.data[name]
-        fault = (trace.ours_fault[:, i] if method.detector == "ours" else
-                 latched_flag(trace.t, residual[:, i], thresholds[name], armed_after[name]))
-        for key, values in (("q", trace.q[:, i]), ("q_d", trace.q_d[:, i]),
-                            ("residual", residual[:, i]), ("fault", fault),
-                            ("tau_c", trace.tau_c[:, i]), ("tau_s", trace.tau_s[:, i]),
-                            ("k_true", trace.k_true[:, i]), ("k_hat", trace.k_hat[:, i]),
-                            (QDOT, trace.qdot[:, i])):
-            ch[key][:] = values
-    rec.t[:] = trace.t
-    rec.size = trace.t.size
+    fault = np.column_stack([
+        trace.ours_fault[:, i] if method.detector == "ours" else
+        latched_flag(trace.t, residual[:, i], thresholds[name], armed_after[name])
+        for i, name in enumerate(names)])
+    rec = trace_recorder(trace, residual, fault)
     onsets = runner.onsets_of(scenario)
     metrics = compute_metrics(rec, onsets=onsets, thresholds=thresholds,
                               duration=scenario.duration, control_rate=scenario.control_rate,

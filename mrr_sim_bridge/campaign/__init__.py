@@ -94,9 +94,21 @@ class CampaignResult:
     paths: list[Path]
 
 
+def run_name(index: int, spec: dict) -> str:
+    """File name of an evaluation run's recording."""
+    case = spec["case"]
+    what = (f"{case['module']}_k{case['severity']:g}_at{case['onset']:.2f}s" if case
+            else spec["kind"])
+    return (f"{index:04d}_{spec['setup']}_{spec['rate']:g}hz_{spec['controller']}_"
+            f"{spec['kind']}_{what}.mcap")
+
+
 def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, workers: int = 2,
-                 progress: bool = True, plots: bool = True) -> CampaignResult:
-    """Calibrate every detector, run the matrix, write ``report.md`` (+ plots, runs.json)."""
+                 progress: bool = True, plots: bool = True,
+                 mcap_dir: Path | None = None) -> CampaignResult:
+    """Calibrate every detector, run the matrix, write ``report.md`` (+ plots, runs.json);
+    with ``mcap_dir``, every evaluation run as ``mcap_dir/<run_name>.mcap`` too (its name in
+    the run's ``mcap`` entry)."""
     matrix = matrix or (QUICK if quick else FULL)
     out = Path(out)
     wall0 = time.perf_counter()
@@ -170,6 +182,10 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
             thr = thresholds[spec["setup"]][spec["rate"]][spec["controller"]]
             spec["thresholds"] = thr
             spec["raw"] = with_thresholds(spec["raw"], thr["ours"])
+        if mcap_dir is not None:
+            Path(mcap_dir).mkdir(parents=True, exist_ok=True)
+            for i, spec in enumerate(eval_plan):
+                spec["mcap"] = str(Path(mcap_dir) / run_name(i, spec))
         runs = run_pool(eval_plan, workers, bar)
     finally:
         if bar is not None:
@@ -213,5 +229,5 @@ def main_summary(result: CampaignResult) -> str:
 __all__ = ["ABS_TIE", "CONTROLLERS", "CONTROLLER_LABEL", "DETECTORS", "DETECTOR_LABEL", "FULL",
            "QUICK", "SETUPS", "TIE", "CampaignResult", "FaultCase", "Matrix", "Setup",
            "base_raw", "default_workers", "fault_free_variant", "findings", "headline_table",
-           "main_summary", "method_rows", "report_text", "run_campaign", "summarise",
+           "main_summary", "method_rows", "report_text", "run_campaign", "run_name", "summarise",
            "with_rate", "with_thresholds", "write_plots"]

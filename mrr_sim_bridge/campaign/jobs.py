@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
 
 import numpy as np
 
 from mrr_sim_bridge import baselines
 from mrr_sim_bridge import scenario as scenario_mod
+from mrr_sim_bridge.baselines.simulation import trace_recorder
 from mrr_sim_bridge.campaign.matrix import DETECTORS
+from mrr_sim_bridge.run_recording import write_mcap
 
 
 def _rms(x: np.ndarray) -> float | None:
@@ -18,14 +21,21 @@ def _rms(x: np.ndarray) -> float | None:
 
 
 def run_job(spec: dict) -> dict:
-    """Run one closed loop (in a worker) and reduce it to the numbers the report needs."""
+    """Run one closed loop (in a worker) and reduce it to the numbers the report needs;
+    with ``spec["mcap"]`` (a path) also write the run there as MCAP, with our detector's
+    residual and flag on the modules' topics (:mod:`mrr_sim_bridge.run_recording`)."""
     scen = scenario_mod.from_dict(spec["raw"])
     trace = baselines.simulate(scen, spec["controller"], detectors=DETECTORS)
+    if spec.get("mcap"):
+        write_mcap(Path(spec["mcap"]), scen,
+                   trace_recorder(trace, trace.residuals["ours"], trace.ours_fault))
     t = trace.t
     names = list(trace.names)
     arm = scen.modules[0].config.detector.arm_delay
     armed = t >= t[0] + arm
     out = {k: spec[k] for k in ("phase", "setup", "rate", "controller", "kind", "case")}
+    if spec.get("mcap"):
+        out["mcap"] = Path(spec["mcap"]).name
     out["wall_time_s"] = trace.wall_time
     out["duration_s"] = scen.duration
     if spec["phase"] == "calibration":

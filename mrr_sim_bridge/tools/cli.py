@@ -14,6 +14,7 @@ install, plus the offline tools.
     mrr demo                             the main job (see README)
     mrr campaign [--quick] [--out DIR]   baselines and fault-scenario campaign, report.md
     mrr record [--out F] [--duration S]  record /mrr/**, /diagnostics, /clock into MCAP
+    mrr dataset --out DIR [--quick]      the campaign's runs: one MCAP each, index.csv
 
 User errors (bad files, bad values) print one line naming the field and exit with status 2;
 no traceback.
@@ -35,6 +36,7 @@ from mrr_ftc_nodes.core.names import MODES, POLICIES
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import baselines, bridge_node, calibration, campaign, runner, scenario
+from mrr_sim_bridge.campaign import dataset
 from mrr_sim_bridge.scenario_files import load_scenario_raw, resolve_config
 from mrr_sim_bridge.tools import demo, recorder_node, ros_graph
 
@@ -186,7 +188,8 @@ def cmd_demo(args) -> int:
     plan = demo.DemoPlan(scenario=resolve_config("paper_sec5").resolve(),
                          thresholds_file=resolve_config(thresholds[args.rate]).resolve(),
                          control_rate=args.rate, kill_at=args.kill_at,
-                         restart_at=args.restart_at, policy=args.policy, mode=args.mode)
+                         restart_at=args.restart_at, policy=args.policy, mode=args.mode,
+                         mcap=not args.no_mcap)
     result = demo.run_demo(plan, Path(args.out))
     m = result.metrics
     print(f"\n{m['scenario']}: {m['duration_s']:g} s at {m['control_rate_hz']:g} Hz simulated in "
@@ -200,9 +203,19 @@ def cmd_demo(args) -> int:
 
 
 def cmd_campaign(args) -> int:
-    result = campaign.run_campaign(args.quick, Path(args.out), workers=args.workers)
+    result = campaign.run_campaign(args.quick, Path(args.out), workers=args.workers,
+                                   mcap_dir=Path(args.out) / "runs" if args.mcap else None)
     print(campaign.main_summary(result))
     for p in result.paths:
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_dataset(args) -> int:
+    result, paths = dataset.write_dataset(Path(args.out), quick=args.quick,
+                                          workers=args.workers)
+    print(f"dataset: {len(result.runs)} runs in {result.wall_time_s:.0f} s wall")
+    for p in paths[:3]:
         print(f"wrote {p}")
     return 0
 
@@ -300,6 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lockstep: every step waits for every live module; realtime: the "
                         "bridge steps on the wall clock (a live run)")
     p.add_argument("--offline", action="store_true", help="the same scenario without ROS")
+    p.add_argument("--no-mcap", action="store_true", help="do not record OUT/run.mcap")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("campaign", help="ours vs baseline controllers and detectors on a "
@@ -307,7 +321,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="small matrix, under 2 minutes")
     p.add_argument("--out", default="results/campaign", help="output folder")
     p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    p.add_argument("--mcap", action="store_true", help="every run as OUT/runs/<run>.mcap")
     p.set_defaults(func=cmd_campaign)
+
+    p = sub.add_parser("dataset", help="the campaign's runs as a labelled dataset: one MCAP "
+                                       "per run, index.csv, README.md")
+    p.add_argument("--out", required=True, help="dataset folder")
+    p.add_argument("--quick", action="store_true", help="the campaign's small matrix")
+    p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    p.set_defaults(func=cmd_dataset)
 
     p = sub.add_parser("record", help="record /mrr/**, /diagnostics and /clock into MCAP")
     p.add_argument("--out", help="MCAP file (default recording_<date>_<time>.mcap)")

@@ -11,7 +11,9 @@ it is started again, resumes its saved state (estimates, latched fault flag) and
 re-attached. Each module keeps its state snapshot and the shared fault-event log in
 ``<out>/state/``. Fault flags are printed live as they change, in the
 form ``mrr topic echo`` prints them. At the end the modules' recorded view of the run is
-written as ``metrics.json``, ``timeseries.csv`` and plots into the output folder.
+written as ``metrics.json``, ``timeseries.csv`` and plots into the output folder, and
+(unless ``mcap`` is off) every message of the run as ``run.mcap``, recorded by an ``mrr
+record`` process (:mod:`mrr_sim_bridge.tools.recorder_node`) started before the modules.
 
 Every process runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the caller's
 ``ROS_DOMAIN_ID`` (a fresh one is chosen if none is set); the demo ends only the processes it
@@ -57,6 +59,7 @@ class DemoPlan:
     restart_at: float = 30.0
     policy: str = "brake"
     timeout_s: float = 600.0          # wall clock; the run itself takes about 1.5 min here
+    mcap: bool = True                 # record every topic into <out>/run.mcap (mrr record)
 
 
 @dataclass
@@ -85,6 +88,10 @@ def module_command(name: str, params_file: Path, state_dir: Path) -> list[str]:
 
 
 CLOCK_PERIOD_S = 0.01    # /clock only times the demo's kill and restart and the log stamps
+
+
+def recorder_command(out: Path) -> list[str]:
+    return [sys.executable, "-m", "mrr_sim_bridge.tools.cli", "record", "--out", str(out)]
 
 
 def bridge_command(scenario: Path, policy: str, mode: str = "lockstep") -> list[str]:
@@ -192,9 +199,14 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
     try:
         monitor.say(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}: starting sim_bridge and modules "
                     f"{', '.join(scen.names)} (logs in {logs})")
+        if plan.mcap:
+            start("recorder", recorder_command(out_dir / "run.mcap"))
         for name in scen.names:
             start(name, module_command(name, params_file, state_dir))
-        while not monitor.recorder.matched():       # record from the first step on
+        readers = 2 if plan.mcap else 1             # the monitor, and the recorder
+        while not monitor.recorder.matched() or any(   # record from the first step on
+                monitor.count_subscribers(protocol.topic(n, protocol.RESIDUAL)) < readers
+                for n in scen.names):
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() - wall0 > 60.0:
                 raise TimeoutError("the module processes did not come up within 60 s; see "
@@ -243,6 +255,8 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
     finally:
         for proc in procs.values():
             _stop(proc)
+        if plan.mcap and (out_dir / "run.mcap").is_file():
+            result.paths.append(out_dir / "run.mcap")
         executor.shutdown()
         monitor.destroy_node()
         rclpy.try_shutdown()
