@@ -4,6 +4,7 @@ run's own ``timeseries.csv``; the ``ros2msg`` schema texts checked by ``mcap_ros
 a file cut off after a chunk reads up to that chunk."""
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from mrr_sim_bridge.mcap_recording import McapWriter, schema_text
 from mrr_sim_bridge.tools import cli
 from test.mcaputil import read_all, read_until_cut
 
+ROOT = Path(__file__).resolve().parents[2]
 PER_STEP = ("encoder", "torque", "command", "residual")
 EVENTS = ["events=[{t: 0.5, module: m1, actuator_effectiveness: 0.4}, "
           "{t: 0.8, payload_mass: 1.5}, {t: 1.2, module: m3, torque_sensor_offset: 0.2}]"]
@@ -126,3 +128,21 @@ def test_a_file_cut_after_a_chunk_reads_up_to_that_chunk(tmp_path):
     assert [x[1].data for x in topics["/mrr/a"]] == [*map(float, range(10)), 99.0]
     assert [x[1].position[0] for x in topics["/mrr/b"]] == list(map(float, range(10, 20)))
     assert summary.statistics.channel_message_counts == {1: 11, 2: 10}
+
+
+def test_the_foxglove_layout_plots_topics_of_a_recording(offline_run):
+    (topics, _), _ = offline_run
+    layout = json.loads((ROOT / "config" / "foxglove_layout.json").read_text())
+    outputs = {}
+    for script in layout["userNodes"].values():
+        src = script["sourceCode"]
+        output, source = (src.split(f'{k} = {q}')[1].split('"')[0]
+                          for k, q in (("output", '"'), ("inputs", '["')))
+        outputs[output] = source
+    paths = [p["value"] for panel in layout["configById"].values() for p in panel["paths"]]
+    assert len(paths) >= 15
+    for path in paths:
+        topic = path.split(".")[0]
+        assert topic in topics or outputs.get(topic) in topics, path
+    placed = json.dumps(layout["layout"])
+    assert all(f'"{pid}"' in placed for pid in layout["configById"])
