@@ -31,6 +31,7 @@ from mrr_ftc_nodes.core.latency import LatencyConfig
 from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import runner, scenario
 from mrr_sim_bridge.mcap_recording import McapWriter
+from mrr_sim_bridge.run_recording import write_mcap
 from mrr_sim_bridge.scenario_files import load_scenario_raw
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,8 +43,11 @@ def offline(seconds: float, repeat: int) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(repeat):
             for mcap in (False, True):
+                out = Path(tmp) / str(mcap)
                 t0 = time.perf_counter()
-                runner.run(scen, Path(tmp) / str(mcap), plots=False, mcap=mcap)
+                result = runner.run(scen, out, plots=False, keep_statuses=mcap)
+                if mcap:                     # as mrr scenario --mcap does
+                    write_mcap(out / "run.mcap", scen, result.recorder, result.statuses)
                 times[mcap].append(time.perf_counter() - t0)
         size = (Path(tmp) / "True" / "run.mcap").stat().st_size
     base, rec = min(times[False]), min(times[True])

@@ -36,7 +36,9 @@ Example: the project's encoder message of module ``m1`` (q, qdot) is 64 bytes: h
 
 API
 ---
-- :func:`encode_joint_state`, :func:`encode_wrench_stamped`: any layout -> ``bytes``.
+- :func:`encode_joint_state`, :func:`encode_wrench_stamped`: any layout -> ``bytes``;
+  :func:`encode_clock`, :func:`encode_bool`, :func:`encode_string`,
+  :func:`encode_diagnostic_array` for the recordings of offline runs.
 - :class:`JointStateTemplate`, :class:`WrenchStampedTemplate`: one fixed layout, built once;
   ``pack`` patches stamp and float fields in place with ``struct.pack_into`` at offsets
   computed once and returns ``bytes``.
@@ -248,6 +250,44 @@ def encode_clock(sec: int, nanosec: int) -> bytes:
     """``rosgraph_msgs/Clock`` (one ``builtin_interfaces/Time``) -> CDR_LE bytes."""
     out = bytearray(ENCAPSULATION)
     _put_stamp(out, sec, nanosec)
+    return bytes(out)
+
+
+def encode_bool(value: bool) -> bytes:
+    """``std_msgs/Bool`` -> CDR_LE bytes (one byte after the header)."""
+    return ENCAPSULATION + (b"\x01" if value else b"\x00")
+
+
+def encode_string(data: str) -> bytes:
+    """``std_msgs/String`` -> CDR_LE bytes."""
+    out = bytearray(ENCAPSULATION)
+    _put_string(out, _text(data, "data"))
+    return bytes(out)
+
+
+def encode_diagnostic_array(sec: int, nanosec: int,
+                            statuses: Iterable[tuple[int, str, str, str,
+                                                     Sequence[tuple[str, str]]]]) -> bytes:
+    """``diagnostic_msgs/DiagnosticArray`` (empty frame_id) -> CDR_LE bytes; each status
+    ``(level, name, message, hardware_id, [(key, value), ...])``, level a byte."""
+    out = bytearray(ENCAPSULATION)
+    _put_stamp(out, sec, nanosec)
+    _put_string(out, b"")
+    statuses = list(statuses)
+    _pad(out, 4)
+    out += _U32.pack(len(statuses))
+    for i, (level, name, message, hardware_id, values) in enumerate(statuses):
+        if not isinstance(level, int) or not 0 <= level < 256:
+            raise CdrError(f"status[{i}].level: expected a byte (0..255), got {level!r}")
+        out.append(level)
+        for what, text in (("name", name), ("message", message), ("hardware_id", hardware_id)):
+            _put_string(out, _text(text, f"status[{i}].{what}"))
+        values = list(values)
+        _pad(out, 4)
+        out += _U32.pack(len(values))
+        for j, (key, value) in enumerate(values):
+            _put_string(out, _text(key, f"status[{i}].values[{j}].key"))
+            _put_string(out, _text(value, f"status[{i}].values[{j}].value"))
     return bytes(out)
 
 

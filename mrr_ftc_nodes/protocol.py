@@ -40,28 +40,23 @@ from rclpy.qos import (
 from sensor_msgs.msg import JointState
 
 from mrr_ftc_nodes.core import timebase
+from mrr_ftc_nodes.core.names import (  # noqa: F401 (the topic names, re-exported)
+    COMMAND,
+    DIAGNOSTICS,
+    ENCODER,
+    FAULT,
+    NAMESPACE_ROOT,
+    RESIDUAL,
+    RESIDUAL_FIELDS,
+    TORQUE,
+    namespace,
+    topic,
+)
 
-NAMESPACE_ROOT = "/mrr"
 MODULE_NODE = "joint_module"     # node name of every module, in namespace(module)
-ENCODER = "encoder"
-TORQUE = "torque"
-COMMAND = "command"
-FAULT = "fault"
-RESIDUAL = "residual"
-DIAGNOSTICS = "/diagnostics"
-RESIDUAL_FIELDS = ("residual", "threshold", "k_hat", "q_d", "q", "tau_c", "tau_s", "fault")
 
 LIVELINESS_LEASE_S = 0.2
 MAX_MODULES = 64
-
-
-def namespace(module: str) -> str:
-    return f"{NAMESPACE_ROOT}/{module}"
-
-
-def topic(module: str, name: str) -> str:
-    """Absolute topic name of one of a module's streams (for the bridge and the tools)."""
-    return f"{namespace(module)}/{name}"
 
 
 # Lockstep streams must not lose a sample: reliable, keep-last deep enough for every module.

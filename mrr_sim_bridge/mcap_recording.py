@@ -23,7 +23,7 @@ more than the whole offline run per step. The file reads with ``mcap.reader.make
 """
 from __future__ import annotations
 
-import importlib
+import importlib.util
 import re
 import struct
 import zlib
@@ -61,10 +61,13 @@ _ARRAY = re.compile(r"\[[^\]]*\]$")
 def msg_file(type_name: str) -> Path:
     """``share/<pkg>/msg/<Type>.msg`` of an installed interface package (``pkg/msg/Type``):
     found next to the package's Python module, where the Jazzy wheels and a ROS install put
-    it (``<prefix>/lib/pythonX.Y/site-packages/<pkg>`` and ``<prefix>/share/<pkg>``)."""
+    it (``<prefix>/lib/pythonX.Y/site-packages/<pkg>`` and ``<prefix>/share/<pkg>``); the
+    package is located, not imported."""
     pkg, _, name = type_name.split("/")
-    module = importlib.import_module(pkg)
-    prefix = Path(module.__file__).resolve().parents[4]
+    spec = importlib.util.find_spec(pkg)
+    if spec is None or spec.origin is None:
+        raise FileNotFoundError(f"{type_name}: package {pkg} is not installed")
+    prefix = Path(spec.origin).resolve().parents[4]
     path = prefix / "share" / pkg / "msg" / f"{name}.msg"
     if not path.is_file():
         raise FileNotFoundError(f"{type_name}: no message definition at {path}")

@@ -30,8 +30,10 @@ the true K_tau of each actuator [-], the tip payload [kg] and the scenario's eve
 ``torque_sensor_offset``). ``/diagnostics`` carries the statuses the module cores reported
 (the same text a module node publishes); ``fault`` and ``/diagnostics`` are decimated to the
 module nodes' 1 s heartbeat plus every change, ``/clock`` to the bridge's default 10 ms.
-The per-step payloads are filled in bulk (numpy) into the project's CDR templates
-(:mod:`mrr_ftc_nodes.cdr`), the others serialized by ``rclpy.serialization``.
+The per-step payloads are filled in bulk (numpy) into the project's CDR templates, the
+others encoded one by one, all with :mod:`mrr_ftc_nodes.cdr`, and the topic names come from
+:mod:`mrr_ftc_nodes.core.names`: no ROS package is loaded (the offline stack runs without
+rclpy).
 """
 from __future__ import annotations
 
@@ -40,23 +42,31 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.serialization import serialize_message
-from std_msgs.msg import Bool, String
 
-from mrr_ftc_nodes import cdr, protocol
+from mrr_ftc_nodes import cdr
+from mrr_ftc_nodes.core import timebase
+from mrr_ftc_nodes.core.names import (
+    COMMAND,
+    DIAGNOSTICS,
+    ENCODER,
+    FAULT,
+    RESIDUAL,
+    RESIDUAL_FIELDS,
+    TORQUE,
+    topic,
+)
 from mrr_ftc_nodes.core.timebase import NS_PER_S
-from mrr_ftc_nodes.diagnostics import diagnostic_array
 from mrr_sim_bridge.mcap_recording import CHUNK_SIZE, MESSAGE_HEAD, McapWriter, frame_messages
 from mrr_sim_bridge.report import QDOT, Recorder
+from mrr_sim_bridge.runner import STATUS_PERIOD_S  # fault heartbeat, as the module nodes
 from mrr_sim_bridge.scenario import Scenario
 
-STATUS_PERIOD_S = 1.0     # fault heartbeat and /diagnostics, as the module nodes
 CLOCK_PERIOD_S = 0.01     # /clock, the bridge's default clock_period
 TRUTH = "/mrr/truth"
+
 JOINT_STATE, WRENCH = "sensor_msgs/msg/JointState", "geometry_msgs/msg/WrenchStamped"
 FLOAT64, BOOL, STRING = "std_msgs/msg/Float64", "std_msgs/msg/Bool", "std_msgs/msg/String"
-DIAGNOSTICS, CLOCK = "diagnostic_msgs/msg/DiagnosticArray", "rosgraph_msgs/msg/Clock"
+DIAGNOSTIC_ARRAY, CLOCK = "diagnostic_msgs/msg/DiagnosticArray", "rosgraph_msgs/msg/Clock"
 _FLOAT64_TEMPLATE = cdr.ENCAPSULATION + bytes(8)      # std_msgs/Float64: data at byte 4
 
 
@@ -117,26 +127,28 @@ def _sparse_messages(w: McapWriter, scenario: Scenario, rec: Recorder,
     for k in _decimated(t, CLOCK_PERIOD_S):
         sec, nanosec = divmod(int(key[k]), NS_PER_S)
         out.append((int(k), clock, cdr.encode_clock(sec, nanosec)))
-    flags = {True: serialize_message(Bool(data=True)), False: serialize_message(Bool(data=False))}
+    flags = {True: cdr.encode_bool(True), False: cdr.encode_bool(False)}
     beat = set(_decimated(t, STATUS_PERIOD_S).tolist())
     for name in rec.names:
-        ch = w.channel(protocol.topic(name, protocol.FAULT), BOOL)
+        ch = w.channel(topic(name, FAULT), BOOL)
         fault = rec.series(name, "fault") > 0.5
         change = set(np.flatnonzero(fault[1:] != fault[:-1]) + 1)
         for k in sorted(beat | change):
             out.append((k, ch, flags[bool(fault[k])]))
-    diag = w.channel(protocol.DIAGNOSTICS, DIAGNOSTICS)
+    diag = w.channel(DIAGNOSTICS, DIAGNOSTIC_ARRAY) if statuses else None
     for ts, module_statuses in statuses:
         k = int(np.searchsorted(t, ts - 1e-9))
-        stamp = protocol.to_stamp(ts)
-        for name, status in zip(rec.names, module_statuses, strict=True):
-            msg: DiagnosticArray = diagnostic_array([status.named(f"mrr/{name}", name)], stamp)
-            out.append((k, diag, serialize_message(msg)))
+        sec, nanosec = divmod(timebase.to_ns(ts), NS_PER_S)
+        for name, s in zip(rec.names, module_statuses, strict=True):
+            # as mrr_ftc_nodes.diagnostics.to_msg builds it in a module node
+            status = (s.level, f"mrr/{name}", s.message, name,
+                      [(str(key), str(v)) for key, v in s.values.items()])
+            out.append((k, diag, cdr.encode_diagnostic_array(sec, nanosec, [status])))
     events = w.channel(f"{TRUTH}/events", STRING)
     for ev in scenario.events:
         k = int(np.searchsorted(t, ev.t - 1e-9))
         if k < t.size:
-            out.append((k, events, serialize_message(String(data=_event_json(ev)))))
+            out.append((k, events, cdr.encode_string(_event_json(ev))))
     out.sort(key=lambda m: m[0])
     return out
 
@@ -155,24 +167,24 @@ def write_mcap(path: Path, scenario: Scenario, rec: Recorder,
             series = rec.data[name]
             enc = cdr.JointStateTemplate(name, [name], 1, 1)
             p_off, v_off, _ = enc.array_offsets
-            dense.append(_DenseTopic(w.channel(protocol.topic(name, protocol.ENCODER),
+            dense.append(_DenseTopic(w.channel(topic(name, ENCODER),
                                                JOINT_STATE), enc.pack(0, 0, (0.0,), (0.0,)),
                                      [(p_off, series["q"][:rec.size]),
                                       (v_off, series[QDOT][:rec.size])]))
             tq = cdr.WrenchStampedTemplate(name)
-            dense.append(_DenseTopic(w.channel(protocol.topic(name, protocol.TORQUE), WRENCH),
+            dense.append(_DenseTopic(w.channel(topic(name, TORQUE), WRENCH),
                                      tq.pack(0, 0), [(tq.wrench_offset + 40,
                                                       rec.series(name, "tau_s"))]))
             cmd = cdr.JointStateTemplate(name, [name], n_effort=1)
-            dense.append(_DenseTopic(w.channel(protocol.topic(name, protocol.COMMAND),
+            dense.append(_DenseTopic(w.channel(topic(name, COMMAND),
                                                JOINT_STATE), cmd.pack(0, 0, effort=(0.0,)),
                                      [(cmd.array_offsets[2], rec.series(name, "tau_c"))]))
-            fields = protocol.RESIDUAL_FIELDS
+            fields = RESIDUAL_FIELDS
             res = cdr.JointStateTemplate(name, fields, len(fields))
             threshold = np.full(rec.size, thresholds[name])
             columns = {"threshold": threshold, **{f: rec.series(name, f) for f in fields
                                                    if f != "threshold"}}
-            dense.append(_DenseTopic(w.channel(protocol.topic(name, protocol.RESIDUAL),
+            dense.append(_DenseTopic(w.channel(topic(name, RESIDUAL),
                                                JOINT_STATE),
                                      res.pack(0, 0, [0.0] * len(fields)),
                                      [(res.array_offsets[0] + 8 * i, columns[f])

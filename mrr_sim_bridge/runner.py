@@ -24,7 +24,6 @@ from mrr_sim_bridge import closed_loop
 from mrr_sim_bridge.closed_loop import StepGrid
 from mrr_sim_bridge.loss import LossChannel
 from mrr_sim_bridge.report import Recorder, compute_metrics, write_outputs
-from mrr_sim_bridge.run_recording import STATUS_PERIOD_S, write_mcap
 from mrr_sim_bridge.scenario import Scenario
 
 
@@ -37,7 +36,10 @@ class RunResult:
     metrics: dict
     cores: list[JointModuleCore]
     paths: list[Path]
-    statuses: list = field(default_factory=list)   # (t, [Status per module]), see below
+    statuses: list = field(default_factory=list)   # (t, [Status per module]), see run()
+
+
+STATUS_PERIOD_S = 1.0    # module statuses kept this often: the nodes' heartbeat period
 
 
 def build_cores(scenario: Scenario) -> list[JointModuleCore]:
@@ -59,12 +61,12 @@ def onsets_of(scenario: Scenario) -> dict[str, list[float]]:
 
 def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
         plots: bool = True, csv_rate: float = 200.0,
-        on_step: Callable[[int, float], None] | None = None, mcap: bool = False) -> RunResult:
-    """Run a scenario offline; write metrics, time series and plots into ``out`` if given,
-    and with ``mcap`` the run as ROS topics in ``out/run.mcap``
-    (:mod:`mrr_sim_bridge.run_recording`). The modules' statuses (what their nodes put on
-    ``/diagnostics``) are kept every ``STATUS_PERIOD_S`` and at each flag change when
-    ``mcap`` is set.
+        on_step: Callable[[int, float], None] | None = None,
+        keep_statuses: bool = False) -> RunResult:
+    """Run a scenario offline; write metrics, time series and plots into ``out`` if given.
+    With ``keep_statuses``, the modules' statuses (what their nodes put on ``/diagnostics``)
+    are kept in ``statuses`` every ``STATUS_PERIOD_S`` and at each flag change, for the
+    run's recording (:func:`mrr_sim_bridge.run_recording.write_mcap`).
 
     Scenarios with an ``evaluation`` block (a baseline controller or detector) are run by
     :func:`mrr_sim_bridge.baselines.run`; this is the decentralised scheme alone."""
@@ -94,7 +96,7 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
                     held[i] = o.tau_c
             row[names[i]] = (s.q, q_d, last[i][0], last[i][1], held[i], s.tau_s,
                              k_true[i], last[i][2])
-        if mcap:
+        if keep_statuses:
             due = t >= next_status[0] - 1e-9
             flips = rec.size > 0 and any(rec.data[n]["fault"][rec.size - 1] != row[n][3]
                                          for n in names)
@@ -119,6 +121,4 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
         every = max(1, round(scenario.control_rate / csv_rate)) if csv_rate > 0 else 1
         paths = write_outputs(rec, metrics, Path(out), thresholds=thresholds, onsets=onsets,
                               title=scenario.name, csv_every=every, plots=plots)
-        if mcap:
-            paths.append(write_mcap(Path(out) / "run.mcap", scenario, rec, statuses))
     return RunResult(scenario, rec, metrics, cores, paths, statuses)

@@ -27,7 +27,6 @@ from mrr_sim_bridge.baselines.detectors import MomentumObserver, PaperObserver, 
 from mrr_sim_bridge.baselines.method import CONTROLLERS, DETECTORS, UNITS, Method
 from mrr_sim_bridge.physics.chain_model import ChainModel
 from mrr_sim_bridge.report import QDOT, Recorder, compute_metrics, write_outputs
-from mrr_sim_bridge.run_recording import write_mcap
 from mrr_sim_bridge.scenario import Scenario
 
 
@@ -191,11 +190,10 @@ def trace_recorder(trace: Trace, residual: np.ndarray, fault: np.ndarray) -> Rec
 
 def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
         plots: bool = True, csv_rate: float = 200.0,
-        on_step: Callable[[int, float], None] | None = None,
-        mcap: bool = False) -> runner.RunResult:
+        on_step: Callable[[int, float], None] | None = None) -> runner.RunResult:
     """:func:`mrr_sim_bridge.runner.run` for a scenario with an ``evaluation`` block: the
     chosen controller closes the loop, the chosen detector's residual and latched flag fill
-    ``residual``/``fault``; ``mcap`` as there, without ``/diagnostics``."""
+    ``residual``/``fault``."""
     method = Method.of(scenario)
     names = scenario.names
     thresholds = thresholds_for(scenario, method)
@@ -222,6 +220,4 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
         every = max(1, round(scenario.control_rate / csv_rate)) if csv_rate > 0 else 1
         paths = write_outputs(rec, metrics, Path(out), thresholds=thresholds, onsets=onsets,
                               title=title, csv_every=every, plots=plots)
-        if mcap:
-            paths.append(write_mcap(Path(out) / "run.mcap", scenario, rec))
     return runner.RunResult(scenario, rec, metrics, trace.cores, paths)

@@ -37,6 +37,7 @@ from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import baselines, bridge_node, calibration, campaign, runner, scenario
 from mrr_sim_bridge.campaign import dataset
+from mrr_sim_bridge.run_recording import write_mcap
 from mrr_sim_bridge.scenario_files import load_scenario_raw, resolve_config
 from mrr_sim_bridge.tools import demo, recorder_node, ros_graph
 
@@ -61,9 +62,14 @@ def print_summary(metrics: dict, names, out=sys.stdout) -> None:
 
 def cmd_scenario(args) -> int:
     scen = scenario.from_dict(load_scenario_raw(args.file, args.set))
-    run = runner.run if scen.evaluation is None else baselines.run
+    ours = scen.evaluation is None
+    run = runner.run if ours else baselines.run
+    extra = {"keep_statuses": True} if ours and args.mcap else {}
     result = run(scen, Path(args.out), progress=not args.quiet, plots=not args.no_plots,
-                 csv_rate=args.csv_rate, mcap=args.mcap)
+                 csv_rate=args.csv_rate, **extra)
+    if args.mcap:          # a baseline run keeps no module statuses: no /diagnostics
+        result.paths.append(write_mcap(Path(args.out) / "run.mcap", scen, result.recorder,
+                                       result.statuses))
     print(f"{scen.name}: {scen.duration:g} s at {scen.control_rate:g} Hz simulated in "
           f"{result.metrics['wall_time_s']:.1f} s")
     print_summary(result.metrics, scen.names)
