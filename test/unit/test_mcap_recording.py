@@ -8,10 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rclpy.serialization import serialize_message
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Bool, Float64, String
 
+from mrr_ftc_nodes import cdr
 from mrr_sim_bridge.mcap_recording import McapWriter, schema_text
 from mrr_sim_bridge.tools import cli
 from test.mcaputil import read_all, read_until_cut
@@ -146,3 +148,21 @@ def test_the_foxglove_layout_plots_topics_of_a_recording(offline_run):
         assert topic in topics or outputs.get(topic) in topics, path
     placed = json.dumps(layout["layout"])
     assert all(f'"{pid}"' in placed for pid in layout["configById"])
+
+
+def test_the_codec_encodes_bool_string_and_diagnostics_as_rclpy_reads_them():
+    assert deserialize_message(cdr.encode_bool(True), Bool).data is True
+    assert deserialize_message(cdr.encode_bool(False), Bool).data is False
+    assert deserialize_message(cdr.encode_string('{"t": 1.5} K̂'), String).data == '{"t": 1.5} K̂'
+    raw = cdr.encode_diagnostic_array(7, 250, [
+        (1, "mrr/m1", "actuator fault latched", "m1", [("residual", "0.1"), ("k_hat", "0.4")]),
+        (0, "mrr/m2", "", "m2", [])])
+    msg = deserialize_message(raw, DiagnosticArray)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (7, 250, "")
+    assert [(s.level, s.name, s.message, s.hardware_id, [(v.key, v.value) for v in s.values])
+            for s in msg.status] == [
+        (b"\x01", "mrr/m1", "actuator fault latched", "m1", [("residual", "0.1"),
+                                                            ("k_hat", "0.4")]),
+        (b"\x00", "mrr/m2", "", "m2", [])]
+    with pytest.raises(cdr.CdrError, match=r"status\[0\].level"):
+        cdr.encode_diagnostic_array(0, 0, [(300, "a", "b", "c", [])])
