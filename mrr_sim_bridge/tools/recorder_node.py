@@ -31,6 +31,7 @@ from pathlib import Path
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -122,6 +123,9 @@ def record(out: Path, duration: float | None = None, out_stream=sys.stdout) -> d
                 stop=lambda: node.changed or (end is not None and time.monotonic() >= end))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        if rclpy.ok():
+            raise           # else: a signal shut the context down while the loop served it
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)     # let the file be finished
         executor.shutdown()
