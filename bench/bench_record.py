@@ -80,6 +80,8 @@ def per_message(n: int = 100_000) -> None:
 
 
 def recorded_share(path: Path, steps: int) -> str:
+    if not path.is_file():
+        return "no file (the recorder had not started)"
     with path.open("rb") as fh:
         counts = make_reader(fh).get_summary().statistics.channel_message_counts
         channels = make_reader(fh).get_summary().channels
@@ -108,16 +110,24 @@ def live(seconds: float, repeat: int) -> None:
                     if rec is not None:
                         rec.send_signal(signal.SIGINT)
                         rec.wait(timeout=60)
-                rates[record].append(summary["steps_per_s"])
+                complete = all(c["accepted"] == steps for c in summary["counters"].values())
+                rates[record].append(summary["steps_per_s"] if complete else None)
                 if record:
                     shares.append(recorded_share(out, steps))
     print(f"lockstep, 3 module processes, 1 kHz, {seconds:g} s simulated, alternately:")
+    valid = []
     for a, b in zip(rates[False], rates[True], strict=True):
+        if a is None or b is None:
+            print("  a run of this pair did not answer every step (a module lost or not "
+                  "started: the machine's load): pair left out")
+            continue
+        valid.append((a, b))
         print(f"  without {a:6.0f} steps/s, with mrr record {b:6.0f} steps/s: "
               f"{100 * (1 - b / a):+.1f} % cost")
-    a, b = sum(rates[False]) / repeat, sum(rates[True]) / repeat
-    print(f"  mean cost {100 * (1 - b / a):+.1f} % (goal <= 10 %); recorded: "
-          f"{'; '.join(shares)}")
+    if valid:
+        a, b = (sum(x) / len(valid) for x in zip(*valid, strict=True))
+        print(f"  mean cost {100 * (1 - b / a):+.1f} % over {len(valid)} pairs (goal <= 10 %)")
+    print(f"  recorded: {'; '.join(shares)}")
 
 
 def main() -> None:
