@@ -36,7 +36,9 @@ Example: the project's encoder message of module ``m1`` (q, qdot) is 64 bytes: h
 
 API
 ---
-- :func:`encode_joint_state`, :func:`encode_wrench_stamped`: any layout -> ``bytes``.
+- :func:`encode_joint_state`, :func:`encode_wrench_stamped`: any layout -> ``bytes``;
+  :func:`encode_clock`, :func:`encode_bool`, :func:`encode_string`,
+  :func:`encode_diagnostic_array` for the recordings of offline runs.
 - :class:`JointStateTemplate`, :class:`WrenchStampedTemplate`: one fixed layout, built once;
   ``pack`` patches stamp and float fields in place with ``struct.pack_into`` at offsets
   computed once and returns ``bytes``.
@@ -251,6 +253,44 @@ def encode_clock(sec: int, nanosec: int) -> bytes:
     return bytes(out)
 
 
+def encode_bool(value: bool) -> bytes:
+    """``std_msgs/Bool`` -> CDR_LE bytes (one byte after the header)."""
+    return ENCAPSULATION + (b"\x01" if value else b"\x00")
+
+
+def encode_string(data: str) -> bytes:
+    """``std_msgs/String`` -> CDR_LE bytes."""
+    out = bytearray(ENCAPSULATION)
+    _put_string(out, _text(data, "data"))
+    return bytes(out)
+
+
+def encode_diagnostic_array(sec: int, nanosec: int,
+                            statuses: Iterable[tuple[int, str, str, str,
+                                                     Sequence[tuple[str, str]]]]) -> bytes:
+    """``diagnostic_msgs/DiagnosticArray`` (empty frame_id) -> CDR_LE bytes; each status
+    ``(level, name, message, hardware_id, [(key, value), ...])``, level a byte."""
+    out = bytearray(ENCAPSULATION)
+    _put_stamp(out, sec, nanosec)
+    _put_string(out, b"")
+    statuses = list(statuses)
+    _pad(out, 4)
+    out += _U32.pack(len(statuses))
+    for i, (level, name, message, hardware_id, values) in enumerate(statuses):
+        if not isinstance(level, int) or not 0 <= level < 256:
+            raise CdrError(f"status[{i}].level: expected a byte (0..255), got {level!r}")
+        out.append(level)
+        for what, text in (("name", name), ("message", message), ("hardware_id", hardware_id)):
+            _put_string(out, _text(text, f"status[{i}].{what}"))
+        values = list(values)
+        _pad(out, 4)
+        out += _U32.pack(len(values))
+        for j, (key, value) in enumerate(values):
+            _put_string(out, _text(key, f"status[{i}].values[{j}].key"))
+            _put_string(out, _text(value, f"status[{i}].values[{j}].value"))
+    return bytes(out)
+
+
 # ------------------------------------------------------------------------------- templates
 
 def _check_length(value: int, what: str) -> int:
@@ -346,6 +386,12 @@ class JointStateTemplate:
             segments.extend((_f64(n) if n else _EMPTY, off))
         self._segments = tuple(segments)
 
+    @property
+    def array_offsets(self) -> tuple[int, int, int]:
+        """Byte offsets of the position, velocity and effort values in the message (the
+        stamp's sec and nanosec sit at 4 and 8), for writers that fill many at once."""
+        return self._segments[1], self._segments[3], self._segments[5]
+
     def pack(self, sec: int, nanosec: int, position: Sequence[float] = (),
              velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> bytes:
         """The message with this stamp and these values (each array of the template's
@@ -391,6 +437,11 @@ class WrenchStampedTemplate:
         self._off = len(head)
         self._buf = head + bytes(_WRENCH.size)
         self.size = len(self._buf)
+
+    @property
+    def wrench_offset(self) -> int:
+        """Byte offset of force.x; force y, z and torque x, y, z follow, 8 bytes each."""
+        return self._off
 
     def pack(self, sec: int, nanosec: int, fx: float = 0.0, fy: float = 0.0, fz: float = 0.0,
              tx: float = 0.0, ty: float = 0.0, tz: float = 0.0) -> bytes:

@@ -11,11 +11,14 @@ install, plus the offline tools.
     mrr payload KG                       set the tip payload in the bridge
     mrr reset MODULE                     acknowledge a module's latched fault
     mrr scenario FILE.yaml --out DIR     run a scenario offline (no ROS), write results
+                         [--mcap]        and the run as ROS topics in DIR/run.mcap
     mrr calibrate FILE.yaml --out FILE   detector thresholds from fault-free variants
     mrr params FILE.yaml --out FILE      joint_module params file of a scenario
     mrr demo                             the main job (see README)
     mrr deploy DEPLOYMENT [--scenario S] one host per module in network namespaces (root)
     mrr campaign [--quick] [--out DIR]   baselines and fault-scenario campaign, report.md
+    mrr record [--out F] [--duration S]  record /mrr/**, /diagnostics, /clock into MCAP
+    mrr dataset --out DIR [--quick]      the campaign's runs: one MCAP each, index.csv
 
 User errors (bad files, bad values) print one line naming the field and exit with status 2;
 no traceback.
@@ -26,6 +29,7 @@ import argparse
 import os
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import rclpy
@@ -45,12 +49,15 @@ from mrr_sim_bridge import (
     runner,
     scenario,
 )
+from mrr_sim_bridge.campaign import dataset
+from mrr_sim_bridge.run_recording import write_mcap
 from mrr_sim_bridge.scenario_files import load_scenario_raw, resolve_config
 from mrr_sim_bridge.tools import (
     demo,
     deploy,
     deployment,
     param_client,
+    recorder_node,
     ros_graph,
     topic_hz,
     up,
@@ -81,9 +88,14 @@ def print_summary(metrics: dict, names, out=sys.stdout) -> None:
 
 def cmd_scenario(args) -> int:
     scen = scenario.from_dict(load_scenario_raw(args.file, args.set))
-    run = runner.run if scen.evaluation is None else baselines.run
+    ours = scen.evaluation is None
+    run = runner.run if ours else baselines.run
+    extra = {"keep_statuses": True} if ours and args.mcap else {}
     result = run(scen, Path(args.out), progress=not args.quiet, plots=not args.no_plots,
-                 csv_rate=args.csv_rate)
+                 csv_rate=args.csv_rate, **extra)
+    if args.mcap:          # a baseline run keeps no module statuses: no /diagnostics
+        result.paths.append(write_mcap(Path(args.out) / "run.mcap", scen, result.recorder,
+                                       result.statuses))
     print(f"{scen.name}: {scen.duration:g} s at {scen.control_rate:g} Hz simulated in "
           f"{result.metrics['wall_time_s']:.1f} s")
     print_summary(result.metrics, scen.names)
@@ -279,13 +291,14 @@ def cmd_reset(args, _ros_args) -> int:
 def cmd_demo(args) -> int:
     if args.offline:
         ns = argparse.Namespace(file="paper_sec5", out=args.out, set=[], quiet=False,
-                                no_plots=False, csv_rate=200.0)
+                                no_plots=False, csv_rate=200.0, mcap=False)
         return cmd_scenario(ns)
     thresholds = {1000.0: "paper_sec5.thresholds.yaml", 500.0: "paper_sec5_500hz.thresholds.yaml"}
     plan = demo.DemoPlan(scenario=resolve_config("paper_sec5").resolve(),
                          thresholds_file=resolve_config(thresholds[args.rate]).resolve(),
                          control_rate=args.rate, kill_at=args.kill_at,
-                         restart_at=args.restart_at, policy=args.policy, mode=args.mode)
+                         restart_at=args.restart_at, policy=args.policy, mode=args.mode,
+                         mcap=not args.no_mcap)
     result = demo.run_demo(plan, Path(args.out))
     m = result.metrics
     print(f"\n{m['scenario']}: {m['duration_s']:g} s at {m['control_rate_hz']:g} Hz simulated in "
@@ -320,10 +333,28 @@ def cmd_deploy(args) -> int:
 
 
 def cmd_campaign(args) -> int:
-    result = campaign.run_campaign(args.quick, Path(args.out), workers=args.workers)
+    result = campaign.run_campaign(args.quick, Path(args.out), workers=args.workers,
+                                   mcap_dir=Path(args.out) / "runs" if args.mcap else None)
     print(campaign.main_summary(result))
     for p in result.paths:
         print(f"wrote {p}")
+    return 0
+
+
+def cmd_dataset(args) -> int:
+    result, paths = dataset.write_dataset(Path(args.out), quick=args.quick,
+                                          workers=args.workers)
+    print(f"dataset: {len(result.runs)} runs in {result.wall_time_s:.0f} s wall")
+    for p in paths[:3]:
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_record(args, _ros_args) -> int:
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"duration: must be > 0 s, got {args.duration:g}")
+    out = Path(args.out or time.strftime("recording_%Y%m%d_%H%M%S.mcap"))
+    recorder_node.record(out, args.duration)
     return 0
 
 
@@ -344,6 +375,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--csv-rate", type=float, default=200.0,
                    help="sample rate of timeseries.csv in Hz (0 = every control step)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--mcap", action="store_true",
+                   help="also write run.mcap: the run's ROS topics and the ground truth")
     p.set_defaults(func=cmd_scenario)
 
     p = sub.add_parser("calibrate", help="detector thresholds from fault-free variants")
@@ -508,6 +541,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="control rate in Hz (the paper's 1000, or 500)")
     p.add_argument("--mode", choices=MODES, default="lockstep", help=MODE_HELP)
     p.add_argument("--offline", action="store_true", help="the same scenario without ROS")
+    p.add_argument("--no-mcap", action="store_true", help="do not record OUT/run.mcap")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("deploy", help="run a deployment: the bridge and each module on the "
@@ -531,7 +565,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="small matrix, under 2 minutes")
     p.add_argument("--out", default="results/campaign", help="output folder")
     p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    p.add_argument("--mcap", action="store_true", help="every run as OUT/runs/<run>.mcap")
     p.set_defaults(func=cmd_campaign)
+
+    p = sub.add_parser("dataset", help="the campaign's runs as a labelled dataset: one MCAP "
+                                       "per run, index.csv, README.md")
+    p.add_argument("--out", required=True, help="dataset folder")
+    p.add_argument("--quick", action="store_true", help="the campaign's small matrix")
+    p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    p.set_defaults(func=cmd_dataset)
+
+    p = sub.add_parser("record", help="record /mrr/**, /diagnostics and /clock into MCAP")
+    p.add_argument("--out", help="MCAP file (default recording_<date>_<time>.mcap)")
+    p.add_argument("--duration", type=float, help="stop after S seconds (wall clock)")
+    p.set_defaults(func=cmd_record, ros=True)
     return parser
 
 
