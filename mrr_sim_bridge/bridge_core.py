@@ -63,6 +63,7 @@ from mrr_sim_bridge.closed_loop import (
 from mrr_sim_bridge.detach_policy import DETACH_GRACE_S, DETACH_PENDING, truncated_plant
 from mrr_sim_bridge.loss import LossChannel
 from mrr_sim_bridge.physics import ChainPlant
+from mrr_sim_bridge.physics.sensors import check_sensor_fault
 from mrr_sim_bridge.report import Recorder
 from mrr_sim_bridge.scenario import Scenario
 
@@ -131,7 +132,7 @@ class BridgeCore:
         self.counters = {n: ModuleCounters() for n in self.names}
         self.reconfigurations: list[Reconfiguration] = []
         self.k_true = dict.fromkeys(self.names, 1.0)
-        self.sensor_offsets: dict[str, float] = {}       # changed by events (mu, eq. 8)
+        self.sensor_faults: dict[str, dict[str, float | bool]] = {}   # by events, requests
         self.payload_mass = float(scenario.payload_mass)
         self.wall_start: float | None = None
         self.wall_end: float | None = None
@@ -265,6 +266,26 @@ class BridgeCore:
             raise ValueError(reason)
         self._requests.append(("fault", module, float(value)))
 
+    def check_sensor_fault(self, key: str, module: str, value: object) -> str:
+        """'' if sensor fault ``key`` = ``value`` for ``module`` is acceptable, else the
+        reason (naming the parameter ``<key>.<module>``)."""
+        name = f"{key}.{module}"
+        if module not in self.counters:
+            return f"{name}: no module {module!r} in the scenario"
+        try:
+            check_sensor_fault(key, value, name)
+        except ValueError as exc:
+            return str(exc)
+        return ""
+
+    def request_sensor_fault(self, key: str, module: str, value: float | bool) -> None:
+        """Sensor fault ``key`` of ``module`` from the next begin_step on (after that step's
+        events), as the scenario event of that key."""
+        reason = self.check_sensor_fault(key, module, value)
+        if reason:
+            raise ValueError(reason)
+        self._requests.append((key, module, value))
+
     def request_payload(self, mass: float) -> None:
         """Tip payload from the next begin_step on (after that step's events)."""
         reason = self.check_payload(mass)
@@ -304,8 +325,10 @@ class BridgeCore:
         for kind, module, value in self._requests:
             if kind == "payload":
                 self.set_payload_mass(value)
-            else:
+            elif kind == "fault":
                 self.set_actuator_effectiveness(module, value)
+            else:
+                self.set_sensor_fault(module, kind, value)
         self._requests = []
         drops = self._loss.draw()                          # every step, as runner.run
         if self.plant is not None:
@@ -508,7 +531,7 @@ class BridgeCore:
             old.close()
             self.plant, self.plant_names = None, []
             return
-        new = truncated_plant(old, index, self.scenario.seed, self.sensor_offsets)
+        new = truncated_plant(old, index, self.scenario.seed, self.sensor_faults)
         self.plant, self.plant_names = new, list(new.names)
 
     # ------------------------------------------------------------------ plant changes
@@ -518,10 +541,10 @@ class BridgeCore:
         if module in self.plant_names:
             self.plant.set_actuator_effectiveness(self.plant_names.index(module), value)
 
-    def set_torque_sensor_offset(self, module: str, offset: float) -> None:
-        self.sensor_offsets[module] = offset
+    def set_sensor_fault(self, module: str, key: str, value: float | bool) -> None:
+        self.sensor_faults.setdefault(module, {})[key] = value
         if module in self.plant_names:
-            self.plant.set_torque_sensor_offset(self.plant_names.index(module), offset)
+            self.plant.set_sensor_fault(self.plant_names.index(module), key, value)
 
     def set_payload_mass(self, mass: float) -> None:
         self.payload_mass = mass

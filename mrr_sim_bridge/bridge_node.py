@@ -25,7 +25,8 @@ and torque writers matched its readers (:class:`~mrr_sim_bridge.bridge_core.Live
 
 Parameters: declared from :mod:`~mrr_sim_bridge.bridge_params` (the schema) through
 :mod:`mrr_ftc_nodes.ros_params`. Run-time changes: ``fault.<module>`` (K_tau, 0..1) and
-``payload_mass`` (kg), e.g. through the SetParameters service of ``/mrr/sim_bridge``; applied
+``payload_mass`` (kg), the sensor faults ``<key>.<module>`` (the scenario event keys, e.g.
+``torque_sensor_stuck.m2``), e.g. through the SetParameters service of ``/mrr/sim_bridge``; applied
 at the next step. Health: one status on ``/diagnostics`` (through
 :mod:`mrr_ftc_nodes.diagnostics`), and one WARN status for a marginal scenario.
 
@@ -61,6 +62,7 @@ from mrr_sim_bridge.bridge_params import (
     PARAMETERS,
     BridgeConfig,
     runtime_parameters,
+    sensor_fault_of,
 )
 from mrr_sim_bridge.bridge_records import Phase, StepSamples
 from mrr_sim_bridge.closed_loop import EVENT_TOL_S
@@ -204,6 +206,11 @@ class BridgeNode(Node):
             elif name == "payload_mass":
                 reason = core.check_payload(value)
                 actions.append(lambda v=value: core.request_payload(v))
+            elif sensor_fault_of(name):
+                key, module = sensor_fault_of(name)
+                reason = core.check_sensor_fault(key, module, value)
+                actions.append(lambda k=key, m=module, v=value:
+                               core.request_sensor_fault(k, m, v))
             elif name == "step_timeout":
                 actions.append(lambda v=value: setattr(core, "step_timeout", v))
             if reason:
@@ -211,7 +218,8 @@ class BridgeNode(Node):
         for action in actions:
             action()
         for name, value in changed.items():
-            if name.startswith(FAULT_PREFIX) or name == "payload_mass":
+            if name.startswith(FAULT_PREFIX) or name == "payload_mass" \
+                    or sensor_fault_of(name):
                 self.get_logger().info(f"{name} := {value} from step {core.k + 1} "
                                        f"(t_sim {core.t + core.dt:.3f} s)")
         return ""

@@ -21,10 +21,11 @@ from mrr_ftc_nodes.core.schema import (
     spec,
 )
 from mrr_sim_bridge.detach_policy import DETACH_GRACE_S
+from mrr_sim_bridge.physics.sensors import SENSOR_FAULTS
 from mrr_sim_bridge.scenario import Scenario
 
-__all__ = ["FAULT_PREFIX", "MODES", "PARAMETERS", "PAYLOAD_RANGE", "POLICIES", "BridgeConfig",
-           "ParamSpec", "check_choice", "runtime_parameters"]
+__all__ = ["FAULT_PREFIX", "MODES", "PARAMETERS", "PAYLOAD_RANGE", "POLICIES", "SENSOR_FAULTS",
+           "BridgeConfig", "ParamSpec", "check_choice", "runtime_parameters", "sensor_fault_of"]
 
 FAULT_PREFIX = "fault."
 PAYLOAD_RANGE = (0.0, 1000.0)
@@ -90,14 +91,36 @@ class BridgeConfig:
 PARAMETERS: tuple[ParamSpec, ...] = tuple(parameter_specs(BridgeConfig))
 
 
+def _sensor_spec(key: str, module: str) -> ParamSpec:
+    fault = SENSOR_FAULTS[key]
+    name = f"{key}.{module}"
+    if fault.kind is bool:
+        return spec(name, False, f"module {module}: {fault.description}, applied at the next "
+                    "step")
+    default = 1.0 if key == "torque_sensor_gain" else 0.0
+    rule = {"gt" if fault.low_open else "ge": fault.low, "le": fault.high}
+    return spec(name, default, f"module {module}: {fault.description}, applied at the next "
+                "step", **rule)
+
+
+def sensor_fault_of(name: str) -> tuple[str, str] | None:
+    """(key, module) of a run-time sensor-fault parameter ``<key>.<module>``, else None."""
+    key, _, module = name.partition(".")
+    return (key, module) if key in SENSOR_FAULTS and module else None
+
+
 def runtime_parameters(scenario: Scenario) -> tuple[ParamSpec, ...]:
-    """The parameters settable while running: ``payload_mass`` and ``fault.<module>``."""
+    """The parameters settable while running: ``payload_mass``, ``fault.<module>`` and the
+    sensor faults ``<key>.<module>`` (the scenario's event keys, e.g.
+    ``torque_sensor_stuck.m2``). The defaults are the healthy values; the scenario's own
+    gain and offset hold until such a parameter is set."""
     lo, hi = PAYLOAD_RANGE
     out = [spec("payload_mass", float(scenario.payload_mass),
                 "tip payload mass, applied at the next step [kg]", ge=lo, le=hi)]
     out += [spec(f"{FAULT_PREFIX}{m}", 1.0, f"actuator effectiveness K_tau of module {m} "
                  "(1 healthy, 0 failed), applied at the next step [-]", ge=0.0, le=1.0)
             for m in scenario.names]
+    out += [_sensor_spec(key, m) for m in scenario.names for key in SENSOR_FAULTS]
     return tuple(out)
 
 

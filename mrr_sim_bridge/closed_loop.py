@@ -81,17 +81,18 @@ class PlantChanges(Protocol):
 
     def set_payload_mass(self, mass: float) -> None: ...
 
-    def set_torque_sensor_offset(self, module: str, offset: float) -> None: ...
+    def set_sensor_fault(self, module: str, key: str, value: float | bool) -> None: ...
 
     def set_actuator_effectiveness(self, module: str, value: float) -> None: ...
 
 
 def apply_event(ev: Event, target: PlantChanges) -> None:
     """One scenario event on ``target``."""
+    fault = ev.sensor_fault
     if ev.payload_mass is not None:
         target.set_payload_mass(ev.payload_mass)
-    elif ev.torque_sensor_offset is not None:
-        target.set_torque_sensor_offset(ev.module, ev.torque_sensor_offset)
+    elif fault is not None:
+        target.set_sensor_fault(ev.module, *fault)
     else:
         target.set_actuator_effectiveness(ev.module, ev.actuator_effectiveness)
 
@@ -108,8 +109,8 @@ class ChainChanges:
     def set_payload_mass(self, mass: float) -> None:
         self.plant.set_payload_mass(mass)
 
-    def set_torque_sensor_offset(self, module: str, offset: float) -> None:
-        self.plant.set_torque_sensor_offset(self.index[module], offset)
+    def set_sensor_fault(self, module: str, key: str, value: float | bool) -> None:
+        self.plant.set_sensor_fault(self.index[module], key, value)
 
     def set_actuator_effectiveness(self, module: str, value: float) -> None:
         i = self.index[module]

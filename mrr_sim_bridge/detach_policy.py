@@ -23,10 +23,10 @@ DETACH_PENDING = "brake (detach pending)"
 
 
 def truncated_plant(old: ChainPlant, index: int, seed: int,
-                    sensor_offsets: Mapping[str, float]) -> ChainPlant:
+                    sensor_faults: Mapping[str, Mapping[str, float | bool]]) -> ChainPlant:
     """The chain of ``old`` without module ``index`` and those distal to it (index > 0).
 
-    Carried over for the remaining joints: q, q_dot, K_tau, torque-sensor offsets and brake
+    Carried over for the remaining joints: q, q_dot, K_tau, sensor faults and brake
     state; their encoder filters restart from the true velocity and the sensor-noise
     generator restarts from ``seed``. ``old`` is closed."""
     q, v, _ = old.true_state()
@@ -35,8 +35,8 @@ def truncated_plant(old: ChainPlant, index: int, seed: int,
     for j, name in enumerate(new.names):
         new.set_actuator_effectiveness(j, old.actuator_effectiveness[j])
         new.set_joint_locked(j, old.locked[j])
-        if name in sensor_offsets:
-            new.set_torque_sensor_offset(j, sensor_offsets[name])
+        for key, value in sensor_faults.get(name, {}).items():
+            new.set_sensor_fault(j, key, value)
     new.set_payload_mass(0.0)      # the payload hung on the removed links
     old.close()
     return new

@@ -30,6 +30,7 @@ from mrr_ftc_nodes.core.trajectory import from_spec as trajectory_from_spec
 from mrr_sim_bridge.loss import KINDS as LOSS_KINDS
 from mrr_sim_bridge.loss import MessageLoss
 from mrr_sim_bridge.physics.hardware import ModuleHardware
+from mrr_sim_bridge.physics.sensors import SENSOR_FAULTS
 from mrr_sim_bridge.report import RESERVED_KEYS
 
 _log = logging.getLogger(__name__)
@@ -53,6 +54,17 @@ _MODULE = {
     },
 }
 
+def _fault_value_schema(key: str) -> dict:
+    fault = SENSOR_FAULTS[key]
+    if fault.kind is bool:
+        return {"type": "boolean", "description": fault.description}
+    low = {"exclusiveMinimum" if fault.low_open else "minimum": fault.low}
+    return _num(fault.description, **low, maximum=fault.high)
+
+
+# the keys of a module event: exactly one of them per event (with "module")
+MODULE_CHANGES = ("actuator_effectiveness", *SENSOR_FAULTS)
+DRIFT_KEYS = ("torque_sensor_offset", "torque_sensor_gain")
 _EVENT = {
     "type": "object",
     "required": ["t"],
@@ -61,18 +73,17 @@ _EVENT = {
         "module": {"type": "string"},
         "actuator_effectiveness": _num("new K_tau of the module [-]", minimum=0, maximum=1),
         "payload_mass": _num("new tip payload [kg]", minimum=0, maximum=1000),
-        "torque_sensor_offset": _num("new mu of the module's torque sensor, eq. (8) [N m]",
-                                     minimum=-1e4, maximum=1e4),
+        **{key: _fault_value_schema(key) for key in SENSOR_FAULTS},
+        "drift": {"type": "boolean", "description": "true: one step of a slow drift of the "
+                  "torque sensor (offset or gain), not a fault onset [-]"},
     },
     "additionalProperties": False,
     "oneOf": [
-        {"required": ["module", "actuator_effectiveness"],
-         "not": {"anyOf": [{"required": ["payload_mass"]},
-                           {"required": ["torque_sensor_offset"]}]}},
+        *({"required": ["module", key],
+           "not": {"anyOf": [{"required": [other]} for other in
+                             (*MODULE_CHANGES, "payload_mass") if other != key]}}
+          for key in MODULE_CHANGES),
         {"required": ["payload_mass"], "not": {"required": ["module"]}},
-        {"required": ["module", "torque_sensor_offset"],
-         "not": {"anyOf": [{"required": ["payload_mass"]},
-                           {"required": ["actuator_effectiveness"]}]}},
     ],
 }
 
@@ -141,14 +152,33 @@ DEFAULT_PHYSICS_RATE = 2000.0
 
 @dataclass(frozen=True)
 class Event:
-    """A timed change: a module's actuator effectiveness or torque-sensor offset, or the tip
-    payload."""
+    """A timed change: a module's actuator effectiveness or one of its sensor faults
+    (:data:`~mrr_sim_bridge.physics.sensors.SENSOR_FAULTS`), or the tip payload. ``drift``:
+    a step of a slow sensor drift (not a fault onset)."""
 
     t: float
     module: str | None = None
     actuator_effectiveness: float | None = None
     payload_mass: float | None = None
     torque_sensor_offset: float | None = None
+    torque_sensor_gain: float | None = None
+    torque_sensor_stuck: bool | None = None
+    torque_sensor_noise: float | None = None
+    encoder_stuck: bool | None = None
+    encoder_offset: float | None = None
+    drift: bool = False
+
+    @property
+    def sensor_fault(self) -> tuple[str, float | bool] | None:
+        """(key, value) of the sensor fault this event sets, None for another event."""
+        for key in SENSOR_FAULTS:
+            value = getattr(self, key)
+            if value is not None:
+                return key, value
+        return None
+
+
+FAULT_CLASSES = ("actuator", "torque_sensor", "encoder")
 
 
 @dataclass(frozen=True)
@@ -192,14 +222,38 @@ class Scenario:
         return round(self.physics_rate / self.control_rate)
 
     def fault_onsets(self, module: str) -> list[float]:
-        """Times at which the module's K_tau drops below its previous value."""
-        k = 1.0
+        """Times at which a fault of the module starts (:meth:`fault_onset_kinds`)."""
+        return [t for t, _ in self.fault_onset_kinds(module)]
+
+    def fault_onset_kinds(self, module: str) -> list[tuple[float, str]]:
+        """(time, true class) of every fault onset of the module: its K_tau drops below the
+        previous value ('actuator'); its torque sensor's gain or offset changes (unless the
+        event is a ``drift`` step), it gets stuck or a noise burst starts ('torque_sensor');
+        its encoder gets stuck or its offset changes ('encoder')."""
+        hw = next(m.hardware for m in self.modules if m.hardware.name == module)
+        state: dict[str, float | bool] = {
+            "actuator_effectiveness": 1.0, "torque_sensor_gain": hw.torque_sensor.gain,
+            "torque_sensor_offset": hw.torque_sensor.offset, "torque_sensor_stuck": False,
+            "torque_sensor_noise": 0.0, "encoder_stuck": False, "encoder_offset": 0.0}
         onsets = []
         for ev in self.events:
-            if ev.module == module and ev.actuator_effectiveness is not None:
-                if ev.actuator_effectiveness < k:
-                    onsets.append(ev.t)
-                k = ev.actuator_effectiveness
+            if ev.module != module:
+                continue
+            key, value = (("actuator_effectiveness", ev.actuator_effectiveness)
+                          if ev.actuator_effectiveness is not None else ev.sensor_fault)
+            before, state[key] = state[key], value
+            if key == "actuator_effectiveness":
+                onset = value < before
+            elif key in ("torque_sensor_stuck", "encoder_stuck"):
+                onset = bool(value) and not before
+            elif key == "torque_sensor_noise":
+                onset = value > 0.0 and before == 0.0
+            else:
+                onset = value != before and not ev.drift
+            if onset:
+                onsets.append((ev.t, "actuator" if key == "actuator_effectiveness"
+                               else key.split("_")[0] if key.startswith("encoder")
+                               else "torque_sensor"))
         return onsets
 
 
@@ -212,8 +266,9 @@ def _path(error: jsonschema.ValidationError) -> str:
 
 def _describe(error: jsonschema.ValidationError) -> str:
     if error.validator == "oneOf" and "t" in (error.instance or {}):
-        return ("an event needs either 'module' with 'actuator_effectiveness' (0..1) or "
-                "'payload_mass' (>= 0 kg), or 'module' with 'torque_sensor_offset' [N m]")
+        return ("an event needs either 'payload_mass' (>= 0 kg) or 'module' with exactly one "
+                "of "
+                + ", ".join(f"'{key}'" for key in MODULE_CHANGES))
     message = error.message
     desc = error.schema.get("description") if isinstance(error.schema, dict) else None
     return f"{message} ({desc})" if desc else message

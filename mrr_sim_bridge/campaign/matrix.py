@@ -118,7 +118,7 @@ def fault_free_variant(raw: dict, kind: str, setup: Setup, rng: np.random.Genera
             final = float(rng.uniform(*setup.offset_range)) * float(rng.choice([-1.0, 1.0]))
             steps = max(1, int(ramp / 0.05))
             events += [{"t": round(start + k * ramp / steps, 4), "module": m["name"],
-                        "torque_sensor_offset": mu0 + final * k / steps}
+                        "torque_sensor_offset": mu0 + final * k / steps, "drift": True}
                        for k in range(1, steps + 1)]
     elif kind == "noise":
         for m in out["modules"]:

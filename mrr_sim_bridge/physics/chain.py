@@ -48,7 +48,14 @@ from .chain_model import rotor_inertia
 from .checks import joint_index, joint_vector, validate_modules
 from .client import GRAVITY, ChainWorld
 from .hardware import ModuleHardware, SensorSample, non_negative, real_number
-from .sensors import Encoders, TorqueSensors, read_sensors
+from .sensors import (
+    Encoders,
+    TorqueSensors,
+    any_fault,
+    check_sensor_fault,
+    read_sensors,
+    set_sensor_fault,
+)
 from .solver import ConstrainedSolver, make_solver
 
 __all__ = ["ChainPlant", "GRAVITY"]
@@ -116,6 +123,8 @@ class ChainPlant:
 
         self._torque_sensors = TorqueSensors(modules, int(seed))   # eq. (8)
         self._encoders = Encoders(modules, self._gamma, h, q_init, v_init)
+        self._sensor_faults = False          # some sensor stuck or offset (sensors.any_fault)
+        self._last_read: list[SensorSample] | None = None
 
         self._world = ChainWorld(modules, gravity=gravity, time_step=h)
         self._load_body()   # private pybullet DIRECT client
@@ -160,6 +169,16 @@ class ChainPlant:
         """Offset mu of joint `index`'s torque sensor, eq. (8) [N·m] (e.g. a drift)."""
         i = joint_index(index, self.n)
         self._torque_sensors.offset[i] = real_number(offset, f"torque_sensor_offset[{i}]")
+
+    def set_sensor_fault(self, index: int, key: str, value: float | bool) -> None:
+        """Sensor fault ``key`` of joint `index` (:data:`~.sensors.SENSOR_FAULTS`): a stuck
+        sensor holds the latest reading (:meth:`read_sensors`) taken before this call."""
+        i = joint_index(index, self.n)
+        x = check_sensor_fault(key, value, f"{key}[{i}]")
+        last = self._last_read[i] if self._last_read is not None else None
+        set_sensor_fault(i, key, x, self._encoders, self._torque_sensors,
+                         float(self.hardware[i].torque_sensor.noise_std), last)
+        self._sensor_faults = any_fault(self._encoders, self._torque_sensors)
 
     def set_payload_mass(self, mass: float) -> None:
         """Point mass [kg] at the tip of the last link, >= 0.
@@ -319,8 +338,10 @@ class ChainPlant:
 
     def read_sensors(self) -> list[SensorSample]:
         """Encoder position, drive velocity and torque-sensor output (eq. 8) per module."""
-        return read_sensors(self.t, self._q, self._v, self._tau_j, self._encoders,
-                            self._torque_sensors)
+        out = read_sensors(self.t, self._q, self._v, self._tau_j, self._encoders,
+                           self._torque_sensors, self._sensor_faults)
+        self._last_read = out
+        return out
 
     def true_state(self) -> tuple[list[float], list[float], list[float]]:
         """(q [rad], q_dot [rad/s], tau_J [N·m]) — tau_J from the latest physics step."""

@@ -15,7 +15,12 @@ from mrr_ftc_nodes.core.module import JointModuleCore
 from mrr_ftc_nodes.core.timebase import to_ns as stamp_key_of
 from mrr_sim_bridge import runner, scenario
 from mrr_sim_bridge.bridge_core import FIRST_STEP_TIMEOUT_S, BridgeCore
-from mrr_sim_bridge.bridge_params import PARAMETERS, check_choice, runtime_parameters
+from mrr_sim_bridge.bridge_params import (
+    PARAMETERS,
+    SENSOR_FAULTS,
+    check_choice,
+    runtime_parameters,
+)
 from mrr_sim_bridge.bridge_records import COUNTER_FIELDS, Phase, Verdict
 from mrr_sim_bridge.live_set import LiveSet
 
@@ -75,7 +80,8 @@ def test_lockstep_loop_equals_runner_run_exactly():
         assert np.array_equal(np.asarray(core.history["k_true"])[:, i],
                               reference.recorder.series(name, "k_true"))
     assert core.phase is Phase.DONE and core.k == reference.recorder.size == 1501
-    assert core.plant.payload_mass == 1.0 and core.sensor_offsets == {"m3": 0.5}
+    assert core.plant.payload_mass == 1.0
+    assert core.sensor_faults == {"m3": {"torque_sensor_offset": 0.5}}
     rec = core.recorder()
     np.testing.assert_array_equal(rec.series("m1", "q_d"), reference.recorder.series("m1", "q_d"))
 
@@ -566,7 +572,8 @@ def test_parameter_schema():
             assert isinstance(p.default, int | float) and p.low <= p.default <= p.high
     s = scen()
     runtime = {p.name: p for p in runtime_parameters(s)}
-    assert set(runtime) == {"payload_mass", "fault.m1", "fault.m2", "fault.m3"}
+    sensors = {f"{key}.{m}" for key in SENSOR_FAULTS for m in ("m1", "m2", "m3")}
+    assert set(runtime) == {"payload_mass", "fault.m1", "fault.m2", "fault.m3", *sensors}
     assert all(not p.read_only for p in runtime.values())
     assert (runtime["fault.m1"].low, runtime["fault.m1"].high) == (0.0, 1.0)
 
