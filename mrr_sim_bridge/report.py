@@ -80,12 +80,18 @@ def _max_abs(x: np.ndarray) -> float | None:
 def compute_metrics(rec: Recorder, *, onsets: dict[str, list[float]],
                     thresholds: dict[str, float], duration: float, control_rate: float,
                     wall_time: float, armed_after: dict[str, float] | None = None,
-                    extra: dict | None = None) -> dict:
+                    extra: dict | None = None,
+                    onset_kinds: dict[str, list[str]] | None = None,
+                    classes: dict[str, list[tuple[float, str]]] | None = None) -> dict:
     """The ``metrics.json`` mapping for a recorded run.
 
     ``max_abs_residual_before_first_fault_rad_s`` (and ``residual_margin``, threshold over
     it) is taken over the samples where the module's detector is armed, i.e. from
     ``armed_after[name]`` seconds on, up to the first fault onset on any module.
+    ``onset_kinds[name]``: the true class of each onset (``fault_onset_kinds``);
+    ``classes[name]``: the module's own (time, class) of each detection, matched to
+    ``detections_s`` within half a control period (``detection_classes``, 'unknown' where
+    the module named none).
     """
     armed_after = armed_after or {}
     t = rec.times
@@ -131,6 +137,13 @@ def compute_metrics(rec: Recorder, *, onsets: dict[str, list[float]],
             "actuator_effectiveness_estimate_final": _last_finite(k_hat),
             "actuator_effectiveness_error_5s_after_onsets": k_err_5s,
         }
+        if onset_kinds is not None:
+            result[name]["fault_onset_kinds"] = list(onset_kinds.get(name, []))
+        if classes is not None:
+            own = classes.get(name, [])
+            tol = 0.5 / control_rate
+            result[name]["detection_classes"] = [
+                next((c for tc, c in own if abs(tc - d) <= tol), "unknown") for d in detections]
     if extra:
         result.update(extra)
     return result

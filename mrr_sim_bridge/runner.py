@@ -97,7 +97,11 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
     metrics = compute_metrics(rec, onsets=onsets, thresholds=thresholds,
                               duration=scenario.duration, control_rate=scenario.control_rate,
                               wall_time=wall, armed_after=armed_after_of(scenario),
-                              extra={"scenario": scenario.name})
+                              extra={"scenario": scenario.name},
+                              onset_kinds={n: [k for _, k in scenario.fault_onset_kinds(n)]
+                                           for n in names},
+                              classes={n: list(c.isolation.detections)
+                                       for n, c in zip(names, cores, strict=True)})
     paths: list[Path] = []
     if out is not None:
         every = max(1, round(scenario.control_rate / csv_rate)) if csv_rate > 0 else 1

@@ -21,6 +21,7 @@ from mrr_ftc_nodes.core import status as st
 from mrr_ftc_nodes.core.controller import AdaptiveController, Controller
 from mrr_ftc_nodes.core.detector import FaultDetector
 from mrr_ftc_nodes.core.health import EffectivenessEstimator
+from mrr_ftc_nodes.core.isolation import ENCODER, SENSOR_CLASSES, FaultIsolator
 from mrr_ftc_nodes.core.observer import VelocityObserver
 from mrr_ftc_nodes.core.params import ModuleConfig
 from mrr_ftc_nodes.core.trajectory import SineTrajectory
@@ -42,6 +43,7 @@ class ModuleOutput(NamedTuple):
     q_e: float
     state: str
     reason: str = ""
+    fault_class: str = ""      # class of the latest detection ('' before any)
 
 
 class JointModuleCore:
@@ -64,6 +66,11 @@ class JointModuleCore:
         self.detector = FaultDetector(config.detector)
         self.health = EffectivenessEstimator(config.health, config.nominal,
                                              config.controller.stribeck, control_period)
+        self.isolation = FaultIsolator(config.isolation, config.nominal, control_period)
+        self._fault = False            # the module's flag: detector or a sensor signature
+        self._health_saved: list[dict] = []     # K_tau fits of the last three windows
+        iso = config.isolation
+        self._save_every = max(1, round(max(iso.window, iso.step_window) / control_period))
         self._t_prev: float | None = None
         self._blend: tuple[float, float, float] | None = None   # t0, start error, its rate
         self._tau_applied = 0.0
@@ -88,11 +95,11 @@ class JointModuleCore:
         self._residual = residual
         if self._handing_over:
             self.detector.rearm()          # armed arm_delay after the hand-over, not during
-        rising = self.detector.update(t, residual)
-        if rising:
-            self.health.restart()
-        k_hat = self.health.update(dt, qdot, tau_s, self._tau_applied)
         q_d, qdot_d, qddot_d = self.trajectory(t)
+        sensor_now = self.isolation.observe(dt, q, qdot, tau_s, self._tau_applied, qdot_d)
+        self.detector.update(t, residual)
+        rising = self._update_flag(t, sensor_now)
+        k_hat = self._update_health(dt, qdot, tau_s)
         if first:
             self._start_blend(t, q - q_d, qdot - qdot_d)
         adapt = True
@@ -102,10 +109,65 @@ class JointModuleCore:
             adapt = abs(q_d - q_d0) <= self.config.controller.start_adaptation_hold
         self._handing_over = not adapt
         out = self.controller.update(self.control_period, q, qdot, tau_s, q_d, qdot_d, qddot_d,
-                                     adapt)
-        self._tau_applied = out.tau_c
-        return ModuleOutput(out.tau_c, residual, self.detector.fault, rising, k_hat, q_d,
-                            out.q_e, OK)
+                                     adapt and not self.encoder_off)
+        tau_c = 0.0 if self.encoder_off else out.tau_c
+        self._tau_applied = tau_c
+        return ModuleOutput(tau_c, residual, self._fault, rising, k_hat, q_d,
+                            out.q_e, OK, "", self.fault_class)
+
+    # --- isolation and its consequences ------------------------------------------------
+    @property
+    def fault_class(self) -> str:
+        """Class of the latest detection ('' before any), see core/isolation.py."""
+        dets = self.isolation.detections
+        return dets[-1][1] if dets else ""
+
+    @property
+    def sensor_suspect(self) -> bool:
+        """A sensor of this module is isolated as faulty: K_tau is frozen (invalid)."""
+        return self.fault_class in SENSOR_CLASSES
+
+    @property
+    def encoder_off(self) -> bool:
+        """Policy: the encoder is faulty and ``isolation.policy_encoder`` is 'zero'."""
+        return self.fault_class == ENCODER and self.config.isolation.policy_encoder == "zero"
+
+    def _update_flag(self, t: float, sensor_now: str) -> bool:
+        """The module's flag: the detector's, or a sensor signature once armed. On its rising
+        edge the detection gets its class; a sensor signature seen within ``window`` after a
+        residual detection names that detection instead."""
+        iso = self.isolation
+        armed = self.detector.armed
+        if sensor_now and not armed:
+            iso.sensor_fault = ""            # before arming no signature counts
+        flag = self.detector.fault or bool(iso.sensor_fault)
+        rising = flag and not self._fault
+        self._fault = flag
+        if rising:
+            cls = iso.classify()
+            iso.detections.append((t, cls))
+            self._on_class(cls)
+        elif (sensor_now and armed and iso.detections and iso.detections[-1][1]
+              not in SENSOR_CLASSES and t - iso.detections[-1][0] <= iso.config.window):
+            iso.detections[-1] = (iso.detections[-1][0], sensor_now)
+            self._on_class(sensor_now)
+        return rising
+
+    def _on_class(self, cls: str) -> None:
+        """K_tau: restarted on an actuator (or unknown) detection, as before isolation; put
+        back to the fit of before the onset and frozen on a sensor detection."""
+        if cls in SENSOR_CLASSES:
+            if self._health_saved:
+                self.health.load_state(self._health_saved[0])
+        else:
+            self.health.restart()
+
+    def _update_health(self, dt: float, qdot: float, tau_s: float) -> float:
+        if self.sensor_suspect:
+            return self.health.k_hat
+        if self.samples % self._save_every == 0 and not self._fault:
+            self._health_saved = [*self._health_saved[-2:], self.health.state()]
+        return self.health.update(dt, qdot, tau_s, self._tau_applied)
 
     # --- status: what the node reports ------------------------------------------------
     samples = 0          # samples offered (step and reject), per instance once counted
@@ -122,14 +184,17 @@ class JointModuleCore:
         self._reason = reason
         self._tau_applied = 0.0
         self.observer.v = None
-        return ModuleOutput(0.0, self._residual, self.detector.fault, False,
-                            self.health.k_hat, math.nan, math.nan, INVALID_INPUT, reason)
+        self.isolation.restart()
+        return ModuleOutput(0.0, self._residual, self._fault, False,
+                            self.health.k_hat, math.nan, math.nan, INVALID_INPUT, reason,
+                            self.fault_class)
 
     def mark_stale(self) -> None:
         """No measurement for ``input.timeout``: reported STALE until the next sample; the
         observer restarts from that sample's velocity (the caller commands zero meanwhile)."""
         self.stale = True
         self.observer.v = None
+        self.isolation.restart()
 
     def continue_status(self, previous: JointModuleCore) -> None:
         """Take over the counters and the stale/refused state of the core this one replaces
@@ -144,9 +209,11 @@ class JointModuleCore:
             message = f"no measurement for more than {self.config.input.timeout:g} s"
         elif self._reason:
             level, message, state = st.ERROR, self._reason, INVALID_INPUT
-        elif self.detector.fault:
+        elif self._fault:
             level, state = st.WARN, "fault"
-            message = f"actuator fault latched at t = {self.detector.first_detection:.3f} s"
+            t0, cls = (self.isolation.detections[-1] if self.isolation.detections
+                       else (self.detector.first_detection or 0.0, "unknown"))
+            message = f"{cls} fault latched at t = {t0:.3f} s"
         elif self.samples == 0:
             level, message, state = st.OK, "waiting for measurements", "waiting"
         else:
@@ -154,6 +221,9 @@ class JointModuleCore:
         return st.Status(level, message, {
             "residual": f"{self._residual:.6g}", "threshold": f"{self.detector.threshold:.6g}",
             "k_hat": f"{self.health.k_hat:.4f}", "state": state,
+            "k_hat_valid": "false" if self.sensor_suspect else "true",
+            "fault_class": self.fault_class or "none",
+            "fault_evidence": self.isolation.evidence if self._fault else "",
             "samples": str(self.samples), "rejected": str(self.rejected),
             "gaps": str(self.gaps)})
 
@@ -171,6 +241,7 @@ class JointModuleCore:
         self.observer.v = None
         self.detector.rearm()
         self.health.restart_filters()
+        self.isolation.restart()
 
     def _start_blend(self, t0: float, err: float, err_rate: float) -> None:
         tau = self.config.controller.start_blend_time
@@ -199,7 +270,8 @@ class JointModuleCore:
         from the measured velocity)."""
         return {"version": self.STATE_VERSION, "t": self._t_prev,
                 "theta_hat": list(self.controller.theta_hat),
-                "health": self.health.state(), "detector": self.detector.state()}
+                "health": self.health.state(), "detector": self.detector.state(),
+                "isolation": self.isolation.state()}
 
     def restore(self, state: dict) -> None:
         """Resume from :meth:`snapshot` output; ValueError (nothing changed) if it does not
@@ -211,9 +283,12 @@ class JointModuleCore:
         probe.controller.load_state(state["theta_hat"])
         probe.health.load_state(state["health"])
         probe.detector.load_state(state["detector"])
+        probe.isolation.load_state(state.get("isolation", {}))
         self.controller.load_state(state["theta_hat"])
         self.health.load_state(state["health"])
         self.detector.load_state(state["detector"])
+        self.isolation.load_state(state.get("isolation", {}))
+        self._fault = self.detector.fault or bool(self.isolation.sensor_fault)
 
     def _reject_reason(self, t: float, q: float, qdot: float, tau_s: float) -> str:
         for name, value in (("t", t), ("q", q), ("qdot", qdot), ("tau_s", tau_s)):

@@ -1,7 +1,8 @@
 """One schema for every per-module setting: the core, the scenario validator and the node.
 
 Each setting is a field of a frozen dataclass group (`NominalModel`, `ControllerConfig`,
-`ObserverConfig`, `DetectorConfig`, `HealthConfig`, `InputConfig`), written with
+`ObserverConfig`, `DetectorConfig`, `HealthConfig`, `InputConfig`, `IsolationConfig`),
+written with
 :func:`~mrr_ftc_nodes.core.schema.setting`: the field's metadata carries the description
 (units, the paper's symbol), the allowed range and, for arrays, the length. From that single
 definition
@@ -172,6 +173,39 @@ class HealthConfig:
 
 
 @dataclass(frozen=True)
+class IsolationConfig:
+    """Fault isolation: which part of the module failed (core/isolation.py)."""
+
+    enabled: bool = setting(True, "classify each detection and watch the sensors' own "
+                            "signatures (frozen output, encoder jump) [-]")
+    frozen_samples: int = setting(
+        5, "a torque sensor (or encoder) output bit-identical for this many consecutive "
+        "samples while the joint moves is frozen [samples]", ge=2, le=10000)
+    moving_velocity: float = setting(
+        0.02, "the joint counts as moving (commanded or measured) above this speed [rad/s]",
+        gt=0.0)
+    encoder_jump: float = setting(
+        5e-4, "a position step that differs from the integrated drive velocity by more than "
+        "this in one control period is an encoder jump [rad]", gt=0.0)
+    window: float = setting(
+        0.03, "look-back before a detection for the torque-sensor jump at the onset, and the "
+        "torque-balance baseline [s]", gt=0.0, le=10.0)
+    step_window: float = setting(
+        0.05, "torque-sensor step test: the torque balance is compared over this long before "
+        "and after a sensor jump [s]", gt=0.0, le=10.0)
+    sensor_ratio: float = setting(
+        0.75, "onset torque-sensor jump / torque-balance change (both motor side) at or above "
+        "which a detection is the torque sensor's: an actuator change moves the sensor by "
+        "only the link's share of the torque [-]", gt=0.0)
+    actuator_ratio: float = setting(
+        0.6, "that ratio at or below which the detection is the actuator's; between the two: "
+        "unknown [-]", ge=0.0)
+    policy_encoder: str = setting(
+        "zero", "what the module does once its encoder is isolated as faulty: 'zero' "
+        "command, 'keep' going [-]", choices=("zero", "keep"))
+
+
+@dataclass(frozen=True)
 class InputConfig:
     """Plausibility limits and freshness of the module's measurements (safe state outside)."""
 
@@ -201,11 +235,13 @@ class ModuleConfig:
     detector: DetectorConfig = DetectorConfig()
     health: HealthConfig = HealthConfig()
     input: InputConfig = InputConfig()
+    isolation: IsolationConfig = IsolationConfig()
 
 
 GROUPS: dict[str, type] = {"nominal": NominalModel, "controller": ControllerConfig,
                            "observer": ObserverConfig, "detector": DetectorConfig,
-                           "health": HealthConfig, "input": InputConfig}
+                           "health": HealthConfig, "input": InputConfig,
+                           "isolation": IsolationConfig}
 
 
 def parameter_specs(cls=ModuleConfig, prefix: str = "") -> tuple[ParamSpec, ...]:

@@ -29,7 +29,7 @@ def test_waiting_then_tracking_with_its_values():
     s = c.status()
     assert (s.level, s.message, s.values["state"]) == (st.OK, "tracking", "ok")
     assert set(s.values) == {"residual", "threshold", "k_hat", "state", "samples", "rejected",
-                            "gaps"}
+                            "gaps", "k_hat_valid", "fault_class", "fault_evidence"}
     assert s.values["threshold"] == "0.01" and s.values["samples"] == "1"
 
 
@@ -60,7 +60,9 @@ def test_stale_until_the_next_sample_and_fault_is_warn():
     c.step(0.002, 0.0, 5.0, 0.0)                      # velocity the observer did not expect
     s = c.status()
     assert (s.level, s.values["state"]) == (st.WARN, "fault")
-    assert s.message == "actuator fault latched at t = 0.002 s"
+    # 5 rad/s while the position stood still: the encoder contradicts itself
+    assert s.message == "encoder fault latched at t = 0.002 s"
+    assert (s.values["fault_class"], s.values["k_hat_valid"]) == ("encoder", "false")
 
 
 def test_a_rebuilt_core_continues_the_report():

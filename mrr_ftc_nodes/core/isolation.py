@@ -1,0 +1,218 @@
+r"""Fault isolation: which part of the module failed, from the module's own signals only.
+
+Every detection of a module is named ``actuator``, ``torque_sensor``, ``encoder`` or
+``unknown`` (the signals cannot separate the candidates). Two kinds of evidence are used.
+
+**The sensors' own signatures** (checked every sample, :meth:`FaultIsolator.observe`; they
+raise the module's flag by themselves, because the velocity observer does not see some of
+them at all):
+
+* *frozen torque sensor*: :math:`\tau_s` bit-identical for ``frozen_samples`` consecutive
+  samples while the joint moves (:math:`|\dot q_d|` or :math:`|\dot q|` above
+  ``moving_velocity``). A live sensor on a moving joint never repeats a float exactly (load
+  and noise change every sample);
+* *frozen encoder*: position and drive velocity both bit-identical for ``frozen_samples``
+  samples while the joint is commanded to move; a joint that really sticks reads a decaying
+  drive velocity, not a repeated one;
+* *encoder jump*: the position step of one control period differs from the trapezoidal
+  integral of the drive velocity by more than ``encoder_jump``: the velocity is differenced
+  inside the drive and does not see a count slip. It is caught at the sample it happens, so
+  the module's policy (zero command) applies before the controller acts on the wrong
+  position;
+* *torque-sensor step*: a one-sample jump :math:`J` of :math:`\tau_s` (against the previous
+  increment) significant against the noise of ``d`` (below) and of :math:`\tau_s`, followed
+  over ``step_window`` by a change of the torque balance :math:`\Delta d \approx -J/\gamma`
+  (ratio within ``sensor_ratio`` .. ``2 - sensor_ratio``): a gain or offset step. A real
+  load step (a payload) moves :math:`\tau_s` and the acceleration together and leaves ``d``
+  unchanged; an actuator step moves ``d`` by :math:`1/\rho` times the sensor's jump.
+
+**The onset of a residual detection** (:meth:`FaultIsolator.classify`, at the rising edge of
+the detector of :mod:`~mrr_ftc_nodes.core.detector`). Write the motor equation (6), (8) with
+the nominal model as the torque-balance mismatch
+
+.. math::
+
+    d = \tau_c - M\ddot q - B\dot q - (F_c + F_s e^{-F_\tau\dot q^2})\,\mathrm{sat}(\dot q)
+        - \frac{\eta\tau_s + \mu}{\gamma}
+
+(motor side, :math:`\ddot q` the mean acceleration of the period). Before a fault ``d`` is the
+model error, smooth in time. An actuator change :math:`K_\tau: 1 \to K` adds
+:math:`\Delta d = (1-K)\tau_c`, and the link feels only its share of the lost torque: the
+sensor jumps by :math:`\Delta\tau_s/\gamma = -\rho\,\Delta d` with
+:math:`\rho = I_L/(I_m\gamma^2 + I_L) < 1` (link inertia against the whole). A torque-sensor
+gain or offset step moves the sensor alone: :math:`\Delta d = -\Delta\tau_s/\gamma`, the
+ratio is exactly 1. So the ratio :math:`r = |\Delta\tau_s/\gamma| / |\Delta d|` of the
+largest one-sample sensor jump in the ``window`` before the detection to the change of ``d``
+across it names the torque sensor at ``r >= sensor_ratio``, the actuator at
+``r <= actuator_ratio``, and ``unknown`` between.
+
+**What is not locally separable, said plainly.** The test above needs a *step*: a slow gain
+drift and a slow actuator degradation give the same ``d`` when the load is proportional to
+the acceleration (:math:`\tau_J \propto \ddot q`, so :math:`\tau_s` and :math:`\tau_c` are
+collinear, see :mod:`~mrr_ftc_nodes.core.health`). The step test also fails when the link
+dominates the inertia (:math:`\rho \to 1`, a direct drive or a heavy payload): the actuator's
+jump ratio then approaches the sensor's and the detection is reported ``unknown``. A gain
+error of a sensor whose load is *not* proportional to the acceleration (gravity, another
+joint's coupling) becomes separable with a longer fit (``d`` regressed on :math:`\tau_c` and
+:math:`\tau_s`); that is not done here. A noise burst is not isolated (the observer filters
+it; it shows only if it drives the residual out, then by the onset test).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from mrr_ftc_nodes.core.params import IsolationConfig, NominalModel
+
+ACTUATOR, TORQUE_SENSOR, ENCODER, UNKNOWN = "actuator", "torque_sensor", "encoder", "unknown"
+CLASSES = (ACTUATOR, TORQUE_SENSOR, ENCODER, UNKNOWN)
+SENSOR_CLASSES = (TORQUE_SENSOR, ENCODER)
+
+
+class FaultIsolator:
+    """The sensor signatures of every sample and the class of each detection."""
+
+    def __init__(self, config: IsolationConfig, nominal: NominalModel, control_period: float):
+        self.config = config
+        self.nominal = nominal
+        self._m = nominal.rotor_inertia * nominal.gear_ratio
+        self._n = max(4, math.ceil(config.window / control_period) + 1)
+        self._hist: deque[tuple[float, float]] = deque(maxlen=self._n)   # (tau_s, d)
+        self._ns = max(4, math.ceil(config.step_window / control_period))
+        self._steps: deque[tuple] = deque(maxlen=2 * self._ns + 2)   # (dtau, d, qdot)
+        self._var_d = math.nan        # EWMA of (d_k - d_k-1)^2
+        self._var_j = math.nan        # EWMA of the second difference of tau_s, squared
+        self._ewma = 1.0 - math.exp(-control_period / 1.0)
+        self._prev: tuple[float, float, float] | None = None             # q, qdot, tau_s
+        self._same_tau = 0
+        self._same_enc = 0
+        self.sensor_fault = ""        # class of a sensor fault seen directly (latched)
+        self.evidence = ""            # why the last class was given
+        self.detections: list[tuple[float, str]] = []
+
+    def restart(self) -> None:
+        """A new time base (hand-over, resync): no step across the gap is evidence."""
+        self._prev = None
+        self._hist.clear()
+        self._steps.clear()
+        self._same_tau = self._same_enc = 0
+
+    def observe(self, dt: float, q: float, qdot: float, tau_s: float, tau_applied: float,
+                qdot_d: float) -> str:
+        """One accepted sample (``tau_applied``: the command of the period that ended now);
+        returns the class of a sensor fault first seen now, '' otherwise."""
+        prev = self._prev
+        self._prev = (q, qdot, tau_s)
+        if prev is None or not self.config.enabled:
+            return ""
+        cfg, n = self.config, self.nominal
+        q0, v0, tau0 = prev
+        s = (qdot > 0.0) - (qdot < 0.0)
+        d = (tau_applied - self._m * (qdot - v0) / dt - n.viscous * qdot
+             - (n.coulomb + n.static * math.exp(-n.stribeck * qdot * qdot)) * s
+             - (n.sensor_gain * tau_s + n.sensor_offset) / n.gear_ratio)
+        self._hist.append((tau_s, d))
+        if self.sensor_fault:
+            return ""
+        step = self._sensor_step(tau_s - tau0, d, qdot)
+        if step:
+            return self._found(TORQUE_SENSOR, step)
+        moving = abs(qdot_d) > cfg.moving_velocity or abs(qdot) > cfg.moving_velocity
+        self._same_tau = self._same_tau + 1 if (tau_s == tau0 and moving) else 0
+        enc_same = q == q0 and qdot == v0
+        self._same_enc = (self._same_enc + 1 if enc_same and abs(qdot_d) > cfg.moving_velocity
+                          else 0)
+        if self._same_tau + 1 >= cfg.frozen_samples:
+            return self._found(TORQUE_SENSOR, f"torque sensor frozen at {tau_s:.6g} N m for "
+                               f"{self._same_tau + 1} samples while moving")
+        if self._same_enc + 1 >= cfg.frozen_samples:
+            return self._found(ENCODER, f"encoder frozen at q = {q:.6g} rad for "
+                               f"{self._same_enc + 1} samples while commanded to move")
+        if not enc_same:
+            slip = (q - q0) - 0.5 * (qdot + v0) * dt
+            if abs(slip) > cfg.encoder_jump:
+                return self._found(ENCODER, f"position step {q - q0:.3g} rad against "
+                                   f"{0.5 * (qdot + v0) * dt:.3g} rad from the velocity")
+        return ""
+
+    def _sensor_step(self, dtau: float, d: float, qdot: float) -> str:
+        """The torque-sensor step test on the sample ``step_window`` ago (see above); not
+        across a velocity reversal or a stop (sticking friction moves tau_s and d alike)."""
+        st = self._steps
+        if st:
+            a = self._ewma
+            dd, dj = d - st[-1][1], dtau - st[-1][0]
+            if math.isnan(self._var_d):
+                self._var_d, self._var_j = dd * dd, dj * dj
+            else:
+                self._var_d += a * (dd * dd - self._var_d)
+                self._var_j += a * (dj * dj - self._var_j)
+        st.append((dtau, d, qdot))
+        ns = self._ns
+        if len(st) < 2 * ns + 2:
+            return ""
+        v = self.config.moving_velocity
+        if not (all(x[2] > v for x in st) or all(x[2] < -v for x in st)):
+            return ""
+        k = ns + 1                              # the candidate jump sample
+        jump = st[k][0] - st[k - 1][0]
+        gamma = self.nominal.gear_ratio
+        sig_d = math.sqrt(0.5 * self._var_d / ns)        # std of a mean of ns samples of d
+        if abs(jump) < 8.0 * math.sqrt(self._var_j) or abs(jump) / gamma < 6.0 * sig_d:
+            return ""
+        before = sum(x[1] for x in list(st)[1:k]) / (k - 1)
+        after = sum(x[1] for x in list(st)[k:]) / (len(st) - k)
+        ratio = -(after - before) / (jump / gamma)
+        lo = self.config.sensor_ratio
+        if not lo <= ratio <= 2.0 - lo:
+            return ""
+        return (f"torque sensor stepped by {jump:.3g} N m, torque balance by "
+                f"{after - before:.3g} N m (motor side), ratio {ratio:.2f}")
+
+    def _found(self, cls: str, why: str) -> str:
+        self.sensor_fault, self.evidence = cls, why
+        return cls
+
+    def classify(self) -> str:
+        """Class of a residual detection now, from the onset in the look-back window (see
+        the module docstring); sets :attr:`evidence`."""
+        if self.sensor_fault:
+            return self.sensor_fault
+        hist = list(self._hist)
+        if len(hist) < 4:
+            self.evidence = "too little history before the detection"
+            return UNKNOWN
+        gamma = self.nominal.gear_ratio
+        steps = [hist[k][0] - hist[k - 1][0] for k in range(1, len(hist))]
+        typical = sorted(steps)[len(steps) // 2]
+        k = max(range(len(steps)), key=lambda i: abs(steps[i] - typical)) + 1
+        jump = (steps[k - 1] - typical) / gamma
+        before = [h[1] for h in hist[max(0, k - 3):k]]
+        after = [h[1] for h in hist[k:]]
+        change = sum(after) / len(after) - sum(before) / len(before)
+        if change == 0.0:
+            self.evidence = "no change of the torque balance"
+            return UNKNOWN
+        ratio = abs(jump) / abs(change)
+        self.evidence = (f"onset sensor jump {jump * gamma:.3g} N m, torque-balance change "
+                         f"{change:.3g} N m (motor side), ratio {ratio:.2f}")
+        cfg = self.config
+        if ratio >= cfg.sensor_ratio:
+            return TORQUE_SENSOR
+        if ratio <= cfg.actuator_ratio:
+            return ACTUATOR
+        return UNKNOWN
+
+    def state(self) -> dict:
+        return {"sensor_fault": self.sensor_fault, "evidence": self.evidence,
+                "detections": [list(d) for d in self.detections]}
+
+    def load_state(self, state: dict) -> None:
+        cls = state.get("sensor_fault", "")
+        dets = state.get("detections", [])
+        if cls not in ("", *SENSOR_CLASSES) or not isinstance(dets, list) or not all(
+                isinstance(d, list) and len(d) == 2 and d[1] in CLASSES for d in dets):
+            raise ValueError("isolation state: expected sensor_fault '' or a sensor class "
+                             "and detections [[t, class], ...]")
+        self.sensor_fault, self.evidence = cls, str(state.get("evidence", ""))
+        self.detections = [(float(t), c) for t, c in dets]
