@@ -1,0 +1,88 @@
+"""Sensor faults in the physics and scenario events, and their isolation by the module."""
+import copy
+
+import pytest
+
+from mrr_ftc_nodes.core.isolation import CLASSES
+from mrr_ftc_nodes.core.params import ConfigError
+from mrr_sim_bridge import runner, scenario
+from mrr_sim_bridge.scenario_files import resolve_config
+
+ONSET = 1.5
+
+
+def sec5(events, duration=2.0):
+    raw = scenario.load_raw(resolve_config("paper_sec5"))
+    raw = copy.deepcopy(raw)
+    raw["duration"], raw["events"] = duration, events
+    return scenario.from_dict(raw)
+
+
+@pytest.mark.parametrize(("event", "message"), [
+    ({"torque_sensor_gain": 0.0}, "torque_sensor_gain: 0.0 is less than or equal to the "
+                                  "minimum of 0.0"),
+    ({"torque_sensor_stuck": 1}, "torque_sensor_stuck: 1 is not of type 'boolean'"),
+    ({"encoder_offset": 1e9}, "encoder_offset: 1000000000.0 is greater than the maximum"),
+    ({"encoder_stuck": True, "torque_sensor_stuck": True}, "an event needs either"),
+])
+def test_sensor_fault_events_are_validated_naming_the_field(event, message):
+    with pytest.raises(ConfigError, match=r"events\[0\]"):
+        sec5([{"t": 1.0, "module": "m1", **event}])
+    with pytest.raises(ConfigError) as err:
+        sec5([{"t": 1.0, "module": "m1", **event}])
+    assert message in str(err.value)
+
+
+def test_onset_kinds_are_the_truth_of_every_onset():
+    s = sec5([{"t": 0.5, "module": "m1", "torque_sensor_offset": 0.5, "drift": True},
+              {"t": 0.6, "module": "m1", "torque_sensor_gain": 1.2},
+              {"t": 0.7, "module": "m2", "encoder_stuck": True},
+              {"t": 0.8, "module": "m2", "encoder_stuck": False},
+              {"t": 0.9, "module": "m3", "actuator_effectiveness": 0.5},
+              {"t": 1.0, "module": "m3", "actuator_effectiveness": 0.8}])
+    assert s.fault_onset_kinds("m1") == [(0.6, "torque_sensor")]
+    assert s.fault_onset_kinds("m2") == [(0.7, "encoder")]
+    assert s.fault_onset_kinds("m3") == [(0.9, "actuator")]
+
+
+def test_plant_sensor_faults_change_the_readings():
+    res = runner.run(sec5([{"t": 1.0, "module": "m2", "torque_sensor_stuck": True},
+                           {"t": 1.0, "module": "m3", "encoder_offset": 0.01}], 1.05),
+                     plots=False)
+    rec, t = res.recorder, res.recorder.times
+    tau = rec.series("m2", "tau_s")[t >= 0.999]
+    assert len(set(tau.tolist())) == 1                 # held at the reading before 1.0 s
+    q3 = rec.series("m3", "q")
+    k = int(round(1.0 * 1000))
+    assert q3[k] - q3[k - 1] == pytest.approx(0.01, abs=2e-3)
+
+
+@pytest.mark.parametrize(("event", "module", "expected"), [
+    ({"actuator_effectiveness": 0.5}, "m1", "actuator"),
+    ({"actuator_effectiveness": 0.3}, "m3", "actuator"),
+    ({"torque_sensor_stuck": True}, "m1", "torque_sensor"),
+    ({"torque_sensor_offset": 8.0}, "m3", "torque_sensor"),
+    ({"encoder_stuck": True}, "m2", "encoder"),
+    ({"encoder_offset": 0.005}, "m1", "encoder"),
+])
+def test_each_fault_is_detected_and_named(event, module, expected):
+    res = runner.run(sec5([{"t": ONSET, "module": module, **event}]), plots=False)
+    m = res.metrics[module]
+    assert m["fault_onset_kinds"] == [expected]
+    assert len(m["detections_s"]) == 1 and m["detections_s"][0] - ONSET <= 0.1
+    assert m["detection_classes"] == [expected] and expected in CLASSES
+    others = [n for n in res.scenario.names if n != module]
+    assert all(res.metrics[n]["detections_s"] == [] for n in others)
+    k_final = m["actuator_effectiveness_estimate_final"]
+    if expected != "actuator":                 # K_tau frozen at its pre-fault fit
+        t = res.recorder.times
+        k_before = res.recorder.series(module, "k_hat")[t < ONSET][-1]
+        assert abs(k_final - k_before) <= 0.02
+        assert res.cores[res.scenario.names.index(module)].status().values[
+            "k_hat_valid"] == "false"
+
+
+def test_no_sensor_signature_in_a_fault_free_run_with_a_payload_step():
+    s = sec5([{"t": 0.8, "payload_mass": 3.0}], 2.0)
+    res = runner.run(s, plots=False)
+    assert all(res.metrics[n]["detections_s"] == [] for n in s.names)
