@@ -68,6 +68,7 @@ from mrr_sim_bridge.campaign.matrix import (
     Setup,
     base_raw,
     drawn_cases,
+    drawn_sensor_cases,
     fault_free_variant,
     with_rate,
     with_thresholds,
@@ -78,6 +79,7 @@ from mrr_sim_bridge.campaign.report import (
     TIE,
     findings,
     headline_table,
+    isolation_section,
     method_rows,
     report_text,
 )
@@ -88,10 +90,11 @@ from mrr_sim_bridge.campaign.statistics import summarise
 class CampaignResult:
     matrix: Matrix
     thresholds: dict          # [setup][rate][controller][detector][module]
-    runs: list[dict]          # every evaluation job's reduced result
+    runs: list[dict]          # every evaluation job's reduced result (sensor runs apart)
     summary: list[dict]       # one row per setup, rate, controller, detector
     wall_time_s: float
     paths: list[Path]
+    sensor_runs: list[dict]   # the sensor-fault rows (ours only)
 
 
 def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, workers: int = 2,
@@ -101,6 +104,8 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
     out = Path(out)
     wall0 = time.perf_counter()
     rng = np.random.default_rng(matrix.seed)
+    sensor_rng = np.random.default_rng(matrix.seed + 1)   # the actuator draws stay as before
+    sensor_seed = 50_000
     bases = {s: base_raw(SETUPS[s]) for s in matrix.setups}
     cal_specs, eval_plan = [], []
     seed = 1000
@@ -123,7 +128,17 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
                 free.append((kind, fault_free_variant(
                     with_rate(base, matrix.rates[0], matrix.fault_free_duration), kind, setup,
                     rng, seed)))
+        sensor_cases = drawn_sensor_cases(matrix, s, base, sensor_rng)
         for rate in matrix.rates:
+            for c in sensor_cases:
+                sensor_seed += 1      # a counter of its own: the other seeds stay as before
+                raw = with_rate(base, rate, c.onset + matrix.after_onset)
+                raw["seed"] = sensor_seed
+                raw["events"] = [c.event()]
+                eval_plan.append({"phase": "evaluation", "setup": s, "rate": rate,
+                                  "controller": "ours", "kind": "sensor",
+                                  "case": {**asdict(c), "true_class": c.true_class},
+                                  "raw": raw, "cost": job_cost(raw, "ours")})
             for ctrl in matrix.controllers:
                 for v in cal_variants:
                     raw = with_rate(v.raw, rate, matrix.calibration_duration)
@@ -170,26 +185,30 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
             thr = thresholds[spec["setup"]][spec["rate"]][spec["controller"]]
             spec["thresholds"] = thr
             spec["raw"] = with_thresholds(spec["raw"], thr["ours"])
-        runs = run_pool(eval_plan, workers, bar)
+        all_runs = run_pool(eval_plan, workers, bar)
     finally:
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - wall0
+    runs = [r for r in all_runs if r["kind"] != "sensor"]
+    sensor_runs = [r for r in all_runs if r["kind"] == "sensor"]
     summary = summarise(runs, matrix)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "report.md", out / "runs.json", out / "thresholds.json"]
     (out / "runs.json").write_text(json.dumps(runs, indent=1) + "\n")
+    (out / "sensor_runs.json").write_text(json.dumps(sensor_runs, indent=1) + "\n")
     (out / "thresholds.json").write_text(json.dumps(_str_keys(thresholds), indent=1) + "\n")
     if plots:
         paths += write_plots(runs, summary, matrix, out)
-    sim_time = sum(r["duration_s"] for r in cal_results + runs)
-    cpu = sum(r["wall_time_s"] for r in cal_results + runs)
+    sim_time = sum(r["duration_s"] for r in cal_results + all_runs)
+    cpu = sum(r["wall_time_s"] for r in cal_results + all_runs)
     (out / "report.md").write_text(report_text(
         summary, runs, thresholds, matrix, sources=sources, quick=quick, wall=wall,
         sim_time=sim_time,
-        cpu=cpu, n_jobs=len(cal_results) + len(runs), workers=workers,
-        plots=[p.name for p in paths[3:]]))
-    return CampaignResult(matrix, thresholds, runs, summary, wall, paths)
+        cpu=cpu, n_jobs=len(cal_results) + len(all_runs), workers=workers,
+        plots=[p.name for p in paths[3:]]) + "\n" + "\n".join(
+            isolation_section(runs, sensor_runs, matrix)) + "\n")
+    return CampaignResult(matrix, thresholds, runs, summary, wall, paths, sensor_runs)
 
 
 def _str_keys(d):
@@ -205,7 +224,8 @@ def main_summary(result: CampaignResult) -> str:
             if rows:
                 lines.append(f"\n{s} @ {rate:g} Hz")
                 lines += headline_table(result.summary, s, rate)
-    lines.append(f"\ncampaign: {len(result.runs)} evaluation runs in "
+    lines += ["", *isolation_section(result.runs, result.sensor_runs, result.matrix)]
+    lines.append(f"\ncampaign: {len(result.runs) + len(result.sensor_runs)} evaluation runs in "
                  f"{result.wall_time_s:.0f} s wall")
     return "\n".join(lines)
 

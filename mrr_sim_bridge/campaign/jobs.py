@@ -17,6 +17,38 @@ def _rms(x: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(x ** 2))) if x.size else None
 
 
+def _flag_edges(t: np.ndarray, flag: np.ndarray) -> list[float]:
+    f = flag > 0.5
+    return [float(t[i]) for i in np.flatnonzero(f[1:] & ~f[:-1]) + 1]
+
+
+def module_view(trace, onset: float | None, module: str | None) -> dict:
+    """The modules' own flags and classes (detector or sensor signature, core/isolation.py):
+    detection latency and class on the faulted module, flags of the other modules after the
+    onset, flags before it (false), K_hat after the onset against its value before."""
+    t, names = trace.t, list(trace.names)
+    out: dict = {"false_flags": 0, "other_flags": 0}
+    for i, n in enumerate(names):
+        edges = _flag_edges(t, trace.ours_fault[:, i])
+        out["false_flags"] += sum(1 for e in edges if onset is None or e < onset)
+        if onset is not None and n != module:
+            out["other_flags"] += sum(1 for e in edges if e >= onset)
+    if module is None:
+        return out
+    j = names.index(module)
+    edges = [e for e in _flag_edges(t, trace.ours_fault[:, j]) if e >= onset]
+    dets = [d for d in trace.cores[j].isolation.detections if d[0] >= onset]
+    out["latency_s"] = edges[0] - onset if edges else None
+    out["class"] = dets[0][1] if (edges and dets) else None
+    k = trace.k_hat[:, j]
+    before = k[t < onset]
+    k0 = float(before[-1]) if before.size else 1.0
+    out["k_hat_before"] = k0
+    out["k_hat_max_dev_after"] = float(np.max(np.abs(k[t >= onset] - k0)))
+    out["k_hat_valid_end"] = not trace.cores[j].sensor_suspect
+    return out
+
+
 def run_job(spec: dict) -> dict:
     """Run one closed loop (in a worker) and reduce it to the numbers the report needs."""
     scen = scenario_mod.from_dict(spec["raw"])
@@ -36,8 +68,16 @@ def run_job(spec: dict) -> dict:
     thresholds = spec["thresholds"]
     err = trace.q - trace.q_d
     det: dict[str, dict] = {}
+    case = spec["case"]
+    if spec["kind"] == "sensor":
+        j = names.index(case["module"])
+        onset = case["onset"]
+        out["module_view"] = module_view(trace, onset, case["module"])
+        out["rms_before_rad"] = _rms(err[t < onset, j])
+        out["rms_after_rad"] = _rms(err[t >= onset, j])
+        out["max_after_rad"] = float(np.max(np.abs(err[t >= onset, j])))
+        return out
     if spec["kind"] == "fault":
-        case = spec["case"]
         j = names.index(case["module"])
         onset = case["onset"]
         pre = armed & (t < onset)
@@ -61,6 +101,7 @@ def run_job(spec: dict) -> dict:
         idx = int(np.searchsorted(t, onset + 5.0))
         out["k_error_5s"] = (float(abs(trace.k_hat[idx, j] - case["severity"]))
                              if idx < t.size else None)
+        out["module_view"] = module_view(trace, onset, case["module"])
     else:
         out["fault_free_time_s"] = float(t[-1] - t[0] - arm)
         for d, r in trace.residuals.items():
@@ -68,6 +109,7 @@ def run_job(spec: dict) -> dict:
             det[d] = {"false_alarms": sum(len(baselines.alarm_episodes(t, r[:, i], thr[i], armed))
                                           for i in range(len(names)))}
         out["rms_rad"] = _rms(err)
+        out["module_view"] = module_view(trace, None, None)
     out["detectors"] = det
     return out
 

@@ -30,12 +30,27 @@ class Setup:
     payload_range: tuple[float, float]  # kg added in the payload variant
     offset_range: tuple[float, float]   # |final offset| of the drift variant [N m]
     onset_range: tuple[float, float]
+    sensor_offset_range: tuple[float, float] = (15.0, 40.0)   # |offset step| [N m]
+    encoder_offset_range: tuple[float, float] = (0.002, 0.02)  # |encoder offset jump| [rad]
+    noise_burst: float = 5.0            # std of a torque-sensor noise burst [N m]
 
 
 SETUPS = {
     "sec5": Setup("paper_sec5", (1.0, 2.0), (0.5, 3.0), (1.0, 4.0), (3.0, 12.0)),
-    "sec6": Setup("paper_sec6", (0.5, 1.0), (0.25, 1.5), (0.05, 0.3), (2.0, 8.0)),
+    "sec6": Setup("paper_sec6", (0.5, 1.0), (0.25, 1.5), (0.05, 0.3), (2.0, 8.0),
+                  sensor_offset_range=(0.5, 2.0), noise_burst=0.5),
 }
+
+# sensor-fault rows of the campaign: (label, scenario event key, true class)
+SENSOR_KINDS = {
+    "torque_sensor_stuck": ("torque_sensor_stuck", "torque_sensor"),
+    "torque_sensor_offset": ("torque_sensor_offset", "torque_sensor"),
+    "torque_sensor_gain": ("torque_sensor_gain", "torque_sensor"),
+    "torque_sensor_noise": ("torque_sensor_noise", "torque_sensor"),
+    "encoder_stuck": ("encoder_stuck", "encoder"),
+    "encoder_offset": ("encoder_offset", "encoder"),
+}
+GAIN_FACTORS = (1.25, 0.8)          # torque_sensor_gain cases: the sensor's gain times these
 
 
 @dataclass(frozen=True)
@@ -44,6 +59,24 @@ class FaultCase:
     module: str
     severity: float
     onset: float
+
+
+@dataclass(frozen=True)
+class SensorCase:
+    """One sensor-fault run: ``kind`` of :data:`SENSOR_KINDS` with its event ``value``."""
+
+    setup: str
+    module: str
+    kind: str
+    value: float | bool
+    onset: float
+
+    @property
+    def true_class(self) -> str:
+        return SENSOR_KINDS[self.kind][1]
+
+    def event(self) -> dict:
+        return {"t": self.onset, "module": self.module, SENSOR_KINDS[self.kind][0]: self.value}
 
 
 @dataclass(frozen=True)
@@ -66,12 +99,15 @@ class Matrix:
     onset_range: tuple[float, float] | None = None   # None: the set-up's
     cases: tuple[FaultCase, ...] | None = None       # explicit fault cases instead of drawn
     seed: int = 0
+    sensor_kinds: tuple[str, ...] = tuple(SENSOR_KINDS)
+    sensor_repeats: dict = field(default_factory=lambda: {"sec5": 2, "sec6": 4})
 
 
 FULL = Matrix()
 QUICK = Matrix(severities=(0.8, 0.4), repeats={"sec5": 1, "sec6": 1}, after_onset=5.0,
                fault_free_repeats=1, fault_free_duration=10.0, calibration_duration=8.0,
-               calibration_seeds=1, calibration_payloads=1, onset_range=(2.0, 4.0))
+               calibration_seeds=1, calibration_payloads=1, onset_range=(2.0, 4.0),
+               sensor_repeats={"sec5": 1, "sec6": 1})
 
 
 def base_raw(setup: Setup) -> dict:
@@ -145,4 +181,32 @@ def drawn_cases(matrix: Matrix, setup_key: str, raw: dict, rng: np.random.Genera
             for _ in range(matrix.repeats.get(setup_key, 1)):
                 cases.append(FaultCase(setup_key, m["name"], float(sev),
                                        round(float(rng.uniform(lo, hi)), 3)))
+    return cases
+
+
+def drawn_sensor_cases(matrix: Matrix, setup_key: str, raw: dict, rng: np.random.Generator
+                       ) -> list[SensorCase]:
+    """Every module x sensor kind x ``sensor_repeats``, onsets and sizes drawn from ``rng``
+    (a generator of its own, so the actuator cases stay those of before)."""
+    setup = SETUPS[setup_key]
+    lo, hi = matrix.onset_range or setup.onset_range
+    cases = []
+    for m in raw["modules"]:
+        sensor = m.get("torque_sensor", {})
+        for kind in matrix.sensor_kinds:
+            for r in range(matrix.sensor_repeats.get(setup_key, 1)):
+                sign = float(rng.choice([-1.0, 1.0]))
+                if kind.endswith("_stuck"):
+                    value: float | bool = True
+                elif kind == "torque_sensor_offset":
+                    value = float(sensor.get("offset", 0.0)) + sign * round(
+                        float(rng.uniform(*setup.sensor_offset_range)), 3)
+                elif kind == "torque_sensor_gain":
+                    value = float(sensor.get("gain", 1.0)) * GAIN_FACTORS[r % len(GAIN_FACTORS)]
+                elif kind == "torque_sensor_noise":
+                    value = setup.noise_burst
+                else:
+                    value = sign * round(float(rng.uniform(*setup.encoder_offset_range)), 5)
+                cases.append(SensorCase(setup_key, m["name"], kind, value,
+                                        round(float(rng.uniform(lo, hi)), 3)))
     return cases
