@@ -225,10 +225,11 @@ class JointModuleNode(Node):
             self.get_logger().error(f"sample rejected: {out.reason}", throttle_duration_sec=1.0)
         changed_state, self._accepting = accepted != self._accepting, accepted
         if out.fault_rising:
-            self.get_logger().warn(f"FAULT detected at t = {t:.3f} s,"
-                                   f" |e| = {abs(out.residual):.4g} rad/s > "
-                                   f"{self.core.detector.threshold:g}")
-        if self.core.detector.fault != self._fault_published:
+            self.get_logger().warn(f"FAULT ({out.fault_class}) detected at t = {t:.3f} s,"
+                                   f" |e| = {abs(out.residual):.4g} rad/s, threshold "
+                                   f"{self.core.detector.threshold:g}: "
+                                   f"{self.core.isolation.evidence}")
+        if self.core.fault != self._fault_published:
             # on disk first, then announced: a kill right after the announcement keeps it
             self._log_event(t, out)
             self._save_state()
@@ -282,7 +283,7 @@ class JointModuleNode(Node):
             return
         self.resumed = True
         self.get_logger().info(f"resumed from {self._state_file}: fault latched = "
-                               f"{self.core.detector.fault}, K_hat = "
+                               f"{self.core.fault}, K_hat = "
                                f"{self.core.health.k_hat:.3f}")
 
     def _save_state(self) -> None:
@@ -294,14 +295,16 @@ class JointModuleNode(Node):
             return
         core = self.core
         self._event_log.append({
-            "module": self.module, "event": "fault_raised" if core.detector.fault
+            "module": self.module, "event": "fault_raised" if core.fault
             else "fault_cleared", "t": t, "wall_time": time.time(),
             "residual": out.residual,
-            "threshold": core.detector.threshold, "k_hat": core.health.k_hat})
+            "threshold": core.detector.threshold, "k_hat": core.health.k_hat,
+            "class": core.fault_class, "evidence": core.isolation.evidence,
+            "k_hat_valid": not core.sensor_suspect})
 
     # --- reports ----------------------------------------------------------------------
     def _publish_fault(self, force: bool = False) -> bool:
-        fault = self.core.detector.fault
+        fault = self.core.fault
         if force or fault != self._fault_published:
             self._fault_pub.publish(Bool(data=fault))
             self._fault_published = fault

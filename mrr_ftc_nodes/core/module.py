@@ -117,6 +117,19 @@ class JointModuleCore:
 
     # --- isolation and its consequences ------------------------------------------------
     @property
+    def fault(self) -> bool:
+        """The module's fault flag: its detector's, or a sensor signature (isolation)."""
+        return self._fault
+
+    def reset_fault(self) -> None:
+        """Acknowledge (maintenance): clear the detector's flag and a latched sensor fault;
+        either rises again if its evidence persists. The class history is kept."""
+        self.detector.reset()
+        self.isolation.sensor_fault = ""
+        self.isolation.restart()
+        self._fault = False
+
+    @property
     def fault_class(self) -> str:
         """Class of the latest detection ('' before any), see core/isolation.py."""
         dets = self.isolation.detections
@@ -124,13 +137,15 @@ class JointModuleCore:
 
     @property
     def sensor_suspect(self) -> bool:
-        """A sensor of this module is isolated as faulty: K_tau is frozen (invalid)."""
-        return self.fault_class in SENSOR_CLASSES
+        """A sensor of this module is isolated as faulty (flag up): K_tau is frozen
+        (invalid)."""
+        return self._fault and self.fault_class in SENSOR_CLASSES
 
     @property
     def encoder_off(self) -> bool:
         """Policy: the encoder is faulty and ``isolation.policy_encoder`` is 'zero'."""
-        return self.fault_class == ENCODER and self.config.isolation.policy_encoder == "zero"
+        return (self._fault and self.fault_class == ENCODER
+                and self.config.isolation.policy_encoder == "zero")
 
     def _update_flag(self, t: float, sensor_now: str) -> bool:
         """The module's flag: the detector's, or a sensor signature once armed. On its rising

@@ -86,3 +86,17 @@ def test_no_sensor_signature_in_a_fault_free_run_with_a_payload_step():
     s = sec5([{"t": 0.8, "payload_mass": 3.0}], 2.0)
     res = runner.run(s, plots=False)
     assert all(res.metrics[n]["detections_s"] == [] for n in s.names)
+
+
+def test_snapshot_keeps_the_class_and_reset_ends_the_policy():
+    res = runner.run(sec5([{"t": ONSET, "module": "m2", "encoder_stuck": True}]), plots=False)
+    core = res.cores[1]
+    assert core.fault and core.encoder_off and core.sensor_suspect
+    fresh = runner.build_cores(res.scenario)[1]
+    fresh.restore(core.snapshot())
+    assert fresh.fault and fresh.fault_class == "encoder" and fresh.encoder_off
+    old = core.snapshot()
+    del old["isolation"]                     # a snapshot of before isolation still loads
+    runner.build_cores(res.scenario)[1].restore(old)
+    fresh.reset_fault()
+    assert not fresh.fault and not fresh.encoder_off and fresh.fault_class == "encoder"
