@@ -202,6 +202,15 @@ def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall:
     return "\n".join(lines)
 
 
+def _median(xs: list[float]) -> float | None:
+    xs = sorted(xs)
+    return xs[len(xs) // 2] if xs else None
+
+
+def _milli(x: float | None) -> float | None:
+    return None if x is None else 1e3 * x
+
+
 REPORTED = ("actuator", "torque_sensor", "encoder", "unknown", None)
 ISOLATION_GOAL_KINDS = ("actuator", "torque_sensor_stuck", "torque_sensor_offset",
                         "encoder_stuck", "encoder_offset")
@@ -227,7 +236,7 @@ def isolation_section(runs: list[dict], sensor_runs: list[dict], matrix: Matrix)
             lines += [f"### {s} @ {rate:g} Hz", "",
                       "| true kind | runs | actuator | torque_sensor | encoder | unknown | – | "
                       "median latency ms | max latency ms | other modules flagged | "
-                      "max |K_hat change| |", "|---|" + "---|" * 10]
+                      "max |K_hat change| | RMS before / after mrad |", "|---|" + "---|" * 11]
             correct = total = 0
             for kind in ("actuator", *matrix.sensor_kinds):
                 rs = [r for k, r in cell if k == kind]
@@ -242,11 +251,14 @@ def isolation_section(runs: list[dict], sensor_runs: list[dict], matrix: Matrix)
                     correct += sum(1 for v in views if v["class"] == true)
                 kdev = max((v["k_hat_max_dev_after"] for v in views), default=None) \
                     if kind != "actuator" else None
+                rms = [_median([r[k] for r in rs if r.get(k) is not None])
+                       for k in ("rms_before_rad", "rms_after_rad")]
                 lines.append(
                     f"| {kind} ({true}) | {len(rs)} | " + " | ".join(map(str, counts))
                     + f" | {_f(1e3 * lat[len(lat) // 2] if lat else None, '{:.0f}')} | "
                     f"{_f(1e3 * lat[-1] if lat else None, '{:.0f}')} | "
-                    f"{sum(v['other_flags'] for v in views)} | {_f(kdev, '{:.3f}')} |")
+                    f"{sum(v['other_flags'] for v in views)} | {_f(kdev, '{:.3f}')} | "
+                    f"{_f(_milli(rms[0]), '{:.3f}')} / {_f(_milli(rms[1]), '{:.3f}')} |")
             free = [r for r in runs if r["setup"] == s and r["rate"] == rate
                     and r["controller"] == "ours" and r["kind"] != "fault"]
             ff = sum(r["module_view"]["false_flags"] for r in free)

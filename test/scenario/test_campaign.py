@@ -19,7 +19,8 @@ SMALL = campaign.Matrix(
            campaign.FaultCase("sec5", "m3", 0.3, 15.0)),
     after_onset=2.0, fault_free=("payload", "offset_drift"), fault_free_repeats=1,
     fault_free_duration=10.0, calibration_duration=10.0, calibration_seeds=1,
-    calibration_payloads=1)
+    calibration_payloads=1, sensor_kinds=("torque_sensor_stuck", "encoder_offset"),
+    sensor_repeats={"sec5": 1}, onset_range=(2.0, 4.0))
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +53,15 @@ def test_writes_report_runs_thresholds_and_plots(result):
         assert set(cell) == set(campaign.DETECTORS)
         assert all(v > 0 for per in cell.values() for v in per.values())
     assert len(res.summary) == 2 * len(campaign.DETECTORS)
+    # sensor rows: 3 modules x 2 kinds, ours only; each named by the faulted module
+    sensor = json.loads((out / "sensor_runs.json").read_text())
+    assert len(sensor) == len(res.sensor_runs) == 6
+    for r in sensor:
+        assert r["module_view"]["class"] == r["case"]["true_class"], r["case"]
+        assert r["module_view"]["latency_s"] <= 0.1
+    assert "## Sensor faults and isolation (ours)" in report
+    assert "| actuator (actuator) | 2 | 2 | 0 | 0 | 0 | 0 |" in report
+    assert "Correct class: 8/8 (100 %)" in report
 
 
 def test_ours_detects_both_section_v_faults(result):
