@@ -243,12 +243,13 @@ class JointModuleNode(Node):
             self.get_logger().error(f"sample rejected: {out.reason}", throttle_duration_sec=1.0)
         changed_state, self._accepting = accepted != self._accepting, accepted
         if out.fault_rising:
-            self.get_logger().warn(f"FAULT detected at t = {t:.3f} s,"
-                                   f" |e| = {abs(out.residual):.4g} rad/s > "
-                                   f"{self.core.detector.threshold:g}")
-        if self.core.detector.fault != self._fault_published:
+            self.get_logger().warn(f"FAULT ({out.fault_class}) detected at t = {t:.3f} s,"
+                                   f" |e| = {abs(out.residual):.4g} rad/s, threshold "
+                                   f"{self.core.detector.threshold:g}: "
+                                   f"{self.core.isolation.evidence}")
+        if self.core.fault != self._fault_published:
             # on disk first, then announced: a kill right after the announcement keeps it
-            self._log_event("fault_raised" if self.core.detector.fault else "fault_cleared", t,
+            self._log_event("fault_raised" if self.core.fault else "fault_cleared", t,
                             out.residual)
             self._save_state()
             self._publish_fault()
@@ -307,7 +308,7 @@ class JointModuleNode(Node):
             return
         self.resumed = True
         self.get_logger().info(f"resumed from {self._state_file}: fault latched = "
-                               f"{self.core.detector.fault}, K_hat = "
+                               f"{self.core.fault}, K_hat = "
                                f"{self.core.health.k_hat:.3f}")
 
     def _save_state(self) -> None:
@@ -321,13 +322,15 @@ class JointModuleNode(Node):
         self._event_log.append({
             "module": self.module, "event": event, "t": t, "wall_time": time.time(),
             "residual": residual,
-            "threshold": core.detector.threshold, "k_hat": core.health.k_hat})
+            "threshold": core.detector.threshold, "k_hat": core.health.k_hat,
+            "class": core.fault_class, "evidence": core.isolation.evidence,
+            "k_hat_valid": not core.sensor_suspect})
 
     def _on_reset_fault(self, _request: Trigger.Request,
                         response: Trigger.Response) -> Trigger.Response:
         """``~/reset_fault``: acknowledge a latched fault, as the core's rule allows; an
         accepted reset is logged and saved before the cleared flag is announced."""
-        was_latched = self.core.detector.fault
+        was_latched = self.core.fault
         response.success, response.message = self.core.reset_fault()
         if response.success and was_latched:
             self.get_logger().warn(f"reset_fault: {response.message}")
@@ -341,7 +344,7 @@ class JointModuleNode(Node):
 
     # --- reports ----------------------------------------------------------------------
     def _publish_fault(self, force: bool = False) -> bool:
-        fault = self.core.detector.fault
+        fault = self.core.fault
         if force or fault != self._fault_published:
             self._fault_pub.publish(Bool(data=fault))
             self._fault_published = fault
