@@ -98,5 +98,9 @@ def test_snapshot_keeps_the_class_and_reset_ends_the_policy():
     old = core.snapshot()
     del old["isolation"]                     # a snapshot of before isolation still loads
     runner.build_cores(res.scenario)[1].restore(old)
-    fresh.reset_fault()
+    ok, why = fresh.reset_fault()        # nothing known yet about the fault being gone
+    assert not ok and "no residual" in why and fresh.fault
+    fresh.step(core.last_time + fresh.control_period, 0.0, 0.0, 0.0)   # one sample, then
+    ok, why = fresh.reset_fault()                                      # the rule can judge
+    assert ok, why
     assert not fresh.fault and not fresh.encoder_off and fresh.fault_class == "encoder"
