@@ -48,6 +48,10 @@ def descriptor(spec: ParamSpec, *, describe_allowed: bool = True) -> ParameterDe
     desc = ParameterDescriptor(name=spec.name, description=text, read_only=spec.read_only)
     if spec.choices:
         desc.additional_constraints = f"one of: {', '.join(spec.choices)}"
+    if spec.meta.get("words"):            # a number or a word: the schema check decides
+        desc.dynamic_typing = True
+        desc.additional_constraints = f"a number or one of: {', '.join(spec.meta['words'])}"
+        return desc
     lo, hi = spec.low, spec.high          # inclusive bounds only
     if spec.kind == "int" and (lo is not None or hi is not None):
         desc.integer_range = [IntegerRange(

@@ -13,6 +13,7 @@ its actuator holds the last command; a lost command is held over as well.
 """
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -44,7 +45,15 @@ def build_cores(scenario: Scenario) -> list[JointModuleCore]:
 
 
 def thresholds_of(scenario: Scenario) -> dict[str, float]:
-    return {m.hardware.name: m.config.detector.threshold for m in scenario.modules}
+    """The configured residual thresholds (NaN for ``auto``: learned by the module)."""
+    return {m.hardware.name: (math.nan if m.config.detector.auto
+                              else m.config.detector.threshold) for m in scenario.modules}
+
+
+def learned_thresholds(scenario: Scenario, cores: list[JointModuleCore]) -> dict[str, float]:
+    """Each module's residual threshold away from stick as its detector holds it at the end
+    of a run (the learned one with ``threshold: auto``; NaN if it never finished)."""
+    return {n: c.detector.threshold for n, c in zip(scenario.names, cores, strict=True)}
 
 
 def armed_after_of(scenario: Scenario) -> dict[str, float]:
@@ -93,7 +102,7 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
     closed_loop.run(scenario, control, on_step=on_step,
                     progress=scenario.name if progress else None)
     wall = time.perf_counter() - wall0
-    thresholds, onsets = thresholds_of(scenario), onsets_of(scenario)
+    thresholds, onsets = learned_thresholds(scenario, cores), onsets_of(scenario)
     metrics = compute_metrics(rec, onsets=onsets, thresholds=thresholds,
                               duration=scenario.duration, control_rate=scenario.control_rate,
                               wall_time=wall, armed_after=armed_after_of(scenario),

@@ -86,12 +86,6 @@ class JointModuleCore:
         self._t_prev = t
         residual = self.observer.update(dt, qdot, tau_s, self._tau_applied)
         self._residual = residual
-        if self._handing_over:
-            self.detector.rearm()          # armed arm_delay after the hand-over, not during
-        rising = self.detector.update(t, residual)
-        if rising:
-            self.health.restart()
-        k_hat = self.health.update(dt, qdot, tau_s, self._tau_applied)
         q_d, qdot_d, qddot_d = self.trajectory(t)
         if first:
             self._start_blend(t, q - q_d, qdot - qdot_d)
@@ -100,7 +94,13 @@ class JointModuleCore:
             q_d0 = q_d
             q_d, qdot_d, qddot_d = self._blended(t, q_d, qdot_d, qddot_d)
             adapt = abs(q_d - q_d0) <= self.config.controller.start_adaptation_hold
+        if self._handing_over:
+            self.detector.rearm()          # armed arm_delay after the hand-over, not during
         self._handing_over = not adapt
+        rising = self.detector.update(t, residual, qdot, q - q_d, self.health.k_hat)
+        if rising:
+            self.health.restart()
+        k_hat = self.health.update(dt, qdot, tau_s, self._tau_applied)
         out = self.controller.update(self.control_period, q, qdot, tau_s, q_d, qdot_d, qddot_d,
                                      adapt)
         self._tau_applied = out.tau_c
@@ -149,6 +149,10 @@ class JointModuleCore:
             message = f"actuator fault latched at t = {self.detector.first_detection:.3f} s"
         elif self.samples == 0:
             level, message, state = st.OK, "waiting for measurements", "waiting"
+        elif self.detector.commissioning:
+            level, state = st.WARN, "commissioning"
+            message = (f"commissioning: {self.detector.commissioned_time:.1f} of "
+                       f"{self.config.detector.commissioning_time:g} s of motion learned")
         else:
             level, message, state = st.OK, "tracking", OK
         return st.Status(level, message, {

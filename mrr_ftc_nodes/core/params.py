@@ -125,14 +125,60 @@ class ObserverConfig:
 
 @dataclass(frozen=True)
 class DetectorConfig:
-    """Residual threshold test and fault-flag policy (Section IV)."""
+    """Fault test and fault-flag policy (Section IV; the stick envelope and the
+    commissioning are this repository's, see core/detector.py and core/commissioning.py)."""
 
-    threshold: float = setting(0.01, "epsilon_f: fault when |e| > threshold [rad/s]", gt=0.0)
+    threshold: float | str = setting(
+        "auto", "epsilon_f: residual threshold away from stick-slip, |e| > threshold is a "
+        "fault [rad/s]; 'auto': learned by the module itself during commissioning", gt=0.0,
+        words=("auto",))
+    method: str = setting(
+        "envelope", "'threshold': |e| > threshold alone, the paper's test; 'envelope': the "
+        "threshold is raised near stick (|qdot| small) by stick_threshold and a tracking-error "
+        "channel is tested alike (core/detector.py)", choices=("envelope", "threshold"))
+    stick_threshold: float = setting(
+        0.0, "envelope: added to the residual threshold times the stick indicator z in [0, 1] "
+        "(ignored with threshold 'auto', which learns it) [rad/s]", ge=0.0)
+    tracking_threshold: float = setting(
+        0.0, "envelope: |q - q_d| above this (plus tracking_stick_threshold z) is a fault; "
+        "0 = channel off (ignored with threshold 'auto', which learns it) [rad]", ge=0.0)
+    tracking_stick_threshold: float = setting(
+        0.0, "envelope: added to tracking_threshold times z (ignored with 'auto') [rad]",
+        ge=0.0)
+    k_threshold: float = setting(
+        0.0, "envelope: the K_tau estimate (core/health.py) below this is a fault; 0 = channel "
+        "off (ignored with threshold 'auto', which learns it) [-]", ge=0.0, lt=1.0)
+    stick_speed: float = setting(
+        0.01, "envelope: the stick indicator is exp(-(qdot/stick_speed)^2), held and decayed "
+        "with stick_memory [rad/s]", gt=0.0)
+    stick_memory: float = setting(
+        0.02, "envelope: decay time of the stick indicator after the joint moves again: the "
+        "observer error needs a few 1/rate to settle after stiction released it [s]", gt=0.0)
+    commissioning_time: float = setting(
+        8.0, "'auto': seconds of motion (|qdot| >= motion_speed, armed) learned from before "
+        "the test is armed [s]", gt=0.0, le=10.0)
+    commissioning_margin: float = setting(
+        2.0, "'auto': every learned threshold is this times the largest value seen while "
+        "commissioning [-]", ge=1.0)
+    commissioning_stick_margin: float = setting(
+        3.0, "'auto': the same for the stick terms: the residual while stuck varies more from "
+        "one stick to the next than when moving (it depends on the command swing while "
+        "stuck) [-]", ge=1.0)
+    commissioning_k_step: float = setting(
+        0.1, "'auto': the learned K_tau threshold is at least this far below 1 [-]",
+        gt=0.0, lt=1.0)
+    motion_speed: float = setting(
+        0.01, "'auto': |qdot| from which a sample counts as motion for the commissioning time "
+        "[rad/s]", gt=0.0)
+    commissioning_k_guard: float = setting(
+        0.7, "'auto': while commissioning, from its second second of motion on, a K_tau "
+        "estimate below this raises the flag and restarts the commissioning (the estimate's "
+        "own start transient lasts about a second) [-]", ge=0.0, lt=1.0)
     residual: str = setting(
         "observer", "residual source: 'observer' (e = v - qdot, eq. 34)", choices=("observer",))
     latch: bool = setting(
         True, "keep the fault flag set once raised until reset (a lost actuator needs "
-        "maintenance); False: clear after the residual stayed below threshold for clear_after")
+        "maintenance); False: clear after the test stayed below threshold for clear_after")
     clear_after: float = setting(
         1.0, "with latch False: time below threshold before the flag clears [s]", ge=0.0)
     arm_delay: float = setting(
@@ -141,6 +187,10 @@ class DetectorConfig:
         "values [s]", ge=0.0)
     confirm_samples: int = setting(
         1, "consecutive samples above threshold needed to raise the flag", ge=1, le=1000)
+
+    @property
+    def auto(self) -> bool:
+        return self.threshold == "auto"
 
 
 @dataclass(frozen=True)

@@ -35,10 +35,11 @@ class ConfigError(ValueError):
 
 
 def rule(description: str, *, ge=None, gt=None, le=None, lt=None, choices=None,
-         length=None, min_length=None, pattern=None, items=None,
+         length=None, min_length=None, pattern=None, items=None, words=None,
          read_only: bool = False) -> dict[str, Any]:
     """The metadata of one setting: description and validation rule (see :func:`setting`)."""
     return {"description": description, "ge": ge, "gt": gt, "le": le, "lt": lt,
+            "words": tuple(words) if words else None,
             "choices": tuple(choices) if choices else None, "length": length,
             "min_length": min_length, "pattern": pattern,
             "items": items.__name__ if isinstance(items, type) else items,
@@ -50,13 +51,16 @@ def setting(default, description, **rules):
 
     ``ge``/``gt``/``le``/``lt``: bounds (of each element, for arrays); ``choices``: allowed
     strings; ``length``: array length; ``pattern``: regular expression a string must match;
-    ``items=str``: an array of strings (default: of numbers); ``read_only``: fixed after the
-    ROS node started. ``default=REQUIRED``: the value must be given.
+    ``items=str``: an array of strings (default: of numbers); ``words``: strings a number
+    setting also takes (``threshold: auto``); ``read_only``: fixed after the ROS node
+    started. ``default=REQUIRED``: the value must be given.
     """
     return field(default=default, metadata=rule(description, **rules))
 
 
 def _kind(default, meta: Mapping[str, Any]) -> str:
+    if meta.get("words"):
+        return "float"
     if isinstance(default, bool):
         return "bool"
     if isinstance(default, int):
@@ -142,6 +146,9 @@ def range_text(meta: Mapping[str, Any], default=None) -> str:
         return "true or false"
     if meta.get("choices"):
         return "one of " + ", ".join(map(str, meta["choices"]))
+    if meta.get("words"):
+        numeric = range_text({**meta, "words": None})
+        return f"{numeric} or " + " or ".join(meta["words"])
     if meta.get("pattern"):
         return f"a name matching {meta['pattern']}"
     for key, op in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
@@ -192,6 +199,10 @@ def check_value(path: str, value, kind: str, meta: Mapping[str, Any]):
             raise ConfigError(f"{path}: expected an integer, got {value!r}")
         return int(_check_number(path, value, meta))
     if kind == "float":
+        if meta.get("words") and isinstance(value, str):
+            if value not in meta["words"]:
+                raise ConfigError(f"{path}: must be {range_text(meta)}, got {value!r}")
+            return value
         return float(_check_number(path, value, meta))
     noun = "strings" if kind == "str_array" else "numbers"
     if isinstance(value, str | bytes) or not hasattr(value, "__iter__"):
@@ -295,6 +306,8 @@ def _json_field(kind: str, meta) -> dict[str, Any]:
             schema["pattern"] = meta["pattern"]
     elif kind == "int":
         schema.update(type="integer", **bounds)
+    elif kind == "float" and meta.get("words"):
+        schema["anyOf"] = [{"type": "number", **bounds}, {"enum": list(meta["words"])}]
     elif kind == "float":
         schema.update(type="number", **bounds)
     else:

@@ -183,6 +183,8 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
     title = f"{scenario.name} [{method.controller}/{method.detector}]"
     trace = simulate(scenario, method.controller, detectors=(method.detector,),
                      method=method, on_step=on_step, progress=title if progress else None)
+    if method.detector == "ours":
+        thresholds = runner.learned_thresholds(scenario, trace.cores)
     armed_after = runner.armed_after_of(scenario)
     residual = trace.residuals[method.detector]
     rec = Recorder(names, trace.t.size)

@@ -66,7 +66,8 @@ def test_time_that_does_not_advance_is_rejected(stream, at):
 
 
 def test_snapshot_restore_round_trip_resumes_estimates_and_latched_flag():
-    core = JointModuleCore(build_module_config({"detector": {"arm_delay": 0.0}}),
+    core = JointModuleCore(build_module_config({"detector": {"arm_delay": 0.0,
+                                                             "threshold": 0.01}}),
                            paper_sec5(), DT)
     for k in range(200):
         core.step(k * DT, 0.0, 0.0 if k < 150 else 3.0, 10.0)

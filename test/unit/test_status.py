@@ -15,7 +15,7 @@ DT = 0.001
 
 
 def core(**detector):
-    cfg = build_module_config({"detector": {"arm_delay": 0.0, **detector},
+    cfg = build_module_config({"detector": {"arm_delay": 0.0, "threshold": 0.01, **detector},
                                "input": {"timeout": 0.5}})
     return JointModuleCore(cfg, paper_sec5(), DT)
 
@@ -61,6 +61,23 @@ def test_stale_until_the_next_sample_and_fault_is_warn():
     s = c.status()
     assert (s.level, s.values["state"]) == (st.WARN, "fault")
     assert s.message == "actuator fault latched at t = 0.002 s"
+
+
+def test_commissioning_is_warn_until_the_window_of_motion_is_learned():
+    c = core(threshold="auto", commissioning_time=0.5)
+    c.step(0.0, 0.0, 0.0, 0.0)
+    s = c.status()
+    assert (s.level, s.values["state"], s.values["threshold"]) == (
+        st.WARN, "commissioning", "nan")
+    assert s.message == "commissioning: 0.0 of 0.5 s of motion learned"
+    k = 1
+    while c.detector.commissioning and k < 2000:     # 0.3 rad/s: every sample is motion
+        c.step(k * DT, 0.3 * k * DT, 0.3, 0.0)
+        k += 1
+    assert abs((k - 1) * DT - 0.5) <= DT       # armed after 0.5 s of motion, to one period
+    s = c.status()
+    assert (s.level, s.values["state"]) == (st.OK, "ok")
+    assert float(s.values["threshold"]) > 0.0
 
 
 def test_a_rebuilt_core_continues_the_report():

@@ -1,0 +1,125 @@
+r"""Self-commissioning of the fault test: a module learns its own thresholds from its own
+signals (``detector.threshold: auto``).
+
+What is learned, for each channel :math:`x` (the observer residual :math:`e` of eq. 34 and
+the tracking error :math:`q_e = q - q_d` of eq. 20), is an envelope in the stick indicator
+:math:`z \in [0, 1]` of :mod:`mrr_ftc_nodes.core.detector`:
+
+.. math::
+
+    \varepsilon_x(z) = c_0 + c_1 z,\qquad
+    c_0 = m \max_{z_k \le z_{cut}} |x_k|,\qquad
+    c_1 = \max_{z_k > z_{cut}} \frac{m_s |x_k| - c_0}{z_k}\ (\ge 0)
+
+over the commissioning samples, with the margins :math:`m` (``commissioning_margin``) and
+:math:`m_s` (``commissioning_stick_margin``): every sample seen while commissioning lies at
+or below :math:`\varepsilon_x(z)/m`, a stuck one at or below :math:`\varepsilon_x(z)/m_s`.
+The stick margin is larger because the residual while stuck depends on how far the command
+swings while the joint is held, which differs from one stick to the next. The fault-free
+residual away from stick is dominated by the friction-model mismatch and noise, near stick
+by stiction holding the joint while the nominal model of eq. (35) has no friction at
+:math:`\dot q = 0`; the two terms take both from the module's own data.
+
+The third channel is the K_tau estimate of :mod:`mrr_ftc_nodes.core.health`: its threshold is
+:math:`K_{thr} = \min(1 - \Delta_K,\ 1 - m(1 - \min_k \hat K_{\tau,k}))` over the second half
+of the window (the estimate's start transient excluded), :math:`\Delta_K`
+``commissioning_k_step``: the estimate of a healthy distal module reads a few percent low (the
+coupling it cannot see), and it moves with payload and sensor drift by about as much.
+
+Constants: :math:`z_{cut} = 0.05` (``Z_CUT``: samples with a stick indicator below it count
+as "moving"); the samples with :math:`z > z_{cut}` are kept as the largest :math:`|x|` per
+bin of :math:`z` (``BINS`` bins, each read at its lower edge, so memory stays bounded and the
+envelope can only come out higher). ``FLOOR`` keeps a learned threshold positive on a signal
+that was exactly zero.
+
+The window is ``commissioning_time`` seconds of motion (armed samples with
+:math:`|\dot q| \ge` ``motion_speed``), at most 10 s; :meth:`EnvelopeLearner.add` returns
+True once it is complete.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+Z_CUT = 0.05
+BINS = 19
+FLOOR = 1e-9
+
+
+class Envelope(NamedTuple):
+    """Thresholds of one channel: ``c0 + c1 z``."""
+
+    c0: float
+    c1: float
+
+    def at(self, z: float) -> float:
+        return self.c0 + self.c1 * z
+
+
+class ChannelFit:
+    """Largest |x| away from stick and per stick-indicator bin, for one channel."""
+
+    def __init__(self):
+        self.moving = 0.0
+        self.stick = [0.0] * BINS
+
+    def add(self, x: float, z: float) -> None:
+        a = abs(x)
+        if z <= Z_CUT:
+            if a > self.moving:
+                self.moving = a
+            return
+        i = min(BINS - 1, int((z - Z_CUT) / (1.0 - Z_CUT) * BINS))
+        if a > self.stick[i]:
+            self.stick[i] = a
+
+    def envelope(self, margin: float, stick_margin: float) -> Envelope:
+        c0 = max(FLOOR, margin * self.moving)
+        c1 = 0.0
+        for i, a in enumerate(self.stick):
+            z_low = Z_CUT + i * (1.0 - Z_CUT) / BINS
+            c1 = max(c1, (stick_margin * a - c0) / z_low)
+        return Envelope(c0, c1)
+
+
+class EnvelopeLearner:
+    """The commissioning window of one module: residual and tracking-error envelopes."""
+
+    def __init__(self, duration: float, margin: float, stick_margin: float, k_step: float,
+                 motion_speed: float):
+        self.duration = duration
+        self.margin = margin
+        self.stick_margin = stick_margin
+        self.k_step = k_step
+        self.motion_speed = motion_speed
+        self.restart()
+
+    def restart(self) -> None:
+        """Drop what was learned (a fault during commissioning) and start the window anew."""
+        self.motion_time = 0.0
+        self.residual = ChannelFit()
+        self.tracking = ChannelFit()
+        self.k_low = 1.0
+
+    @property
+    def done(self) -> bool:
+        return self.motion_time >= self.duration
+
+    def add(self, dt: float, residual: float, q_e: float, qdot: float, z: float,
+            k_hat: float) -> bool:
+        """One armed sample; True when the window is complete."""
+        self.residual.add(residual, z)
+        self.tracking.add(q_e, z)
+        if self.motion_time >= 0.5 * self.duration and k_hat < self.k_low:
+            self.k_low = k_hat
+        if abs(qdot) >= self.motion_speed:
+            self.motion_time += dt
+        return self.done
+
+    def envelopes(self) -> tuple[Envelope, Envelope]:
+        """(residual, tracking-error) envelopes learned so far."""
+        return (self.residual.envelope(self.margin, self.stick_margin),
+                self.tracking.envelope(self.margin, self.stick_margin))
+
+    def k_threshold(self) -> float:
+        """K_tau threshold learned so far."""
+        return min(1.0 - self.k_step, 1.0 - self.margin * (1.0 - self.k_low))
