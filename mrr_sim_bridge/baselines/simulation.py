@@ -47,6 +47,7 @@ class Trace:
     residuals: dict[str, np.ndarray]
     wall_time: float
     cores: list[JointModuleCore]
+    statistic: np.ndarray | None = None   # our detector's normalised test, flag above 1
 
 
 def build_cores(scenario: Scenario, controller: str, pid_integral_gain: float | None = None
@@ -126,7 +127,7 @@ def simulate(scenario: Scenario, controller: str = "ours", *,
         rows.append((t, [s.q for s in samples], [o.q_d for o in outs], commands,
                      [s.tau_s for s in samples], list(k_true), [o.k_hat for o in outs],
                      [o.residual for o in outs], [float(o.fault) for o in outs],
-                     [s.qdot for s in samples]))
+                     [s.qdot for s in samples], [c.detector.statistic for c in cores]))
         applied = commands
         return commands
 
@@ -149,7 +150,7 @@ def simulate(scenario: Scenario, controller: str = "ours", *,
     if gmo is not None:
         residuals["gmo"] = np.asarray(r_gmo)
     return Trace(scenario.names, arr[0], arr[1], arr[9], arr[2], arr[3], arr[4], arr[5],
-                 arr[6], arr[8], residuals, wall, cores)
+                 arr[6], arr[8], residuals, wall, cores, arr[10])
 
 
 def thresholds_for(scenario: Scenario, method: Method) -> dict[str, float]:

@@ -19,7 +19,12 @@ control rate, 1 kHz and 200 Hz; per controller ours / pd / pid / computed_torque
    runs, including ours (the shipped threshold files are not used).
 2. **Faulted runs**: every module in turn, ``K_tau`` dropped to each severity at a random
    onset (uniform in ``onset_range``), run until ``after_onset`` seconds after it.
-3. **Fault-free runs** (for false alarms), other seeds than the calibration: ``payload``
+3. **Self-commissioned runs** (``controller = ours_auto`` in the records): our controller and
+   detector again on every faulted and fault-free run, every module on ``threshold: auto``
+   (nothing calibrated), events later by :func:`.matrix.auto_shift` (whole trajectory
+   periods covering the commissioning window, so each fault meets the same phase of the
+   motion). Our detector's record is then its normalised statistic, threshold 1.
+4. **Fault-free runs** (for false alarms), other seeds than the calibration: ``payload``
    (a payload change at a random time, removed again later), ``offset_drift`` (every torque
    sensor's offset ramps to a random +-value in ``offset_range``, as 50 ms steps),
    ``noise`` (torque-sensor noise x5 and half the encoder resolution).
@@ -32,7 +37,9 @@ residual sees).
 Definitions used in the report
 
 * detection: the first armed sample at or after the onset with |r_i| > threshold_i on the
-  faulted module; latency = its time - onset; missed: none before the run ends.
+  faulted module; latency = its time - onset; missed: none before the run ends. Latency
+  from observability: from the first moment the lost torque (1 - K_tau)|tau_c| reaches 20 %
+  of the module's largest |tau_c| before the onset (0 if detected earlier).
 * false alarms: alarm episodes (|r| > threshold, a new episode after 1 s below) on any
   module during fault-free simulated time: the fault-free runs and the part of faulted runs
   before the onset, armed samples only; per hour of that simulated time (chain level).
@@ -54,7 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from mrr_sim_bridge import calibration
-from mrr_sim_bridge.campaign.jobs import default_workers, job_cost, run_pool
+from mrr_sim_bridge.campaign.jobs import AUTO, default_workers, job_cost, run_pool
 from mrr_sim_bridge.campaign.matrix import (
     CONTROLLER_LABEL,
     CONTROLLERS,
@@ -66,9 +73,11 @@ from mrr_sim_bridge.campaign.matrix import (
     FaultCase,
     Matrix,
     Setup,
+    auto_shift,
     base_raw,
     drawn_cases,
     fault_free_variant,
+    with_auto,
     with_rate,
     with_thresholds,
 )
@@ -123,8 +132,11 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
                 free.append((kind, fault_free_variant(
                     with_rate(base, matrix.rates[0], matrix.fault_free_duration), kind, setup,
                     rng, seed)))
+        controllers = [c for c in matrix.controllers
+                       if setup.controllers is None or c in setup.controllers]
+        shift = auto_shift(setup)
         for rate in matrix.rates:
-            for ctrl in matrix.controllers:
+            for ctrl in controllers:
                 for v in cal_variants:
                     raw = with_rate(v.raw, rate, matrix.calibration_duration)
                     cal_specs.append({"phase": "calibration", "setup": s, "rate": rate,
@@ -143,6 +155,8 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
                     eval_plan.append({"phase": "evaluation", "setup": s, "rate": rate,
                                       "controller": ctrl, "kind": kind, "case": None,
                                       "raw": raw, "cost": job_cost(raw, ctrl)})
+                if ctrl == "ours" and matrix.auto:
+                    eval_plan += auto_specs(eval_plan, s, rate, shift)
     bar = None
     if progress:
         from tqdm import tqdm  # noqa: PLC0415 (tqdm: loaded only for a progress bar)
@@ -167,9 +181,11 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
                 for n, v in per_module.items():
                     per_module[n] = calibration.round_up(matrix.margin * v)
         for spec in eval_plan:
-            thr = thresholds[spec["setup"]][spec["rate"]][spec["controller"]]
+            auto = spec["controller"] == AUTO
+            thr = thresholds[spec["setup"]][spec["rate"]]["ours" if auto else spec["controller"]]
             spec["thresholds"] = thr
-            spec["raw"] = with_thresholds(spec["raw"], thr["ours"])
+            if not auto:
+                spec["raw"] = with_thresholds(spec["raw"], thr["ours"])
         runs = run_pool(eval_plan, workers, bar)
     finally:
         if bar is not None:
@@ -190,6 +206,21 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
         cpu=cpu, n_jobs=len(cal_results) + len(runs), workers=workers,
         plots=[p.name for p in paths[3:]]))
     return CampaignResult(matrix, thresholds, runs, summary, wall, paths)
+
+
+def auto_specs(plan: list[dict], setup: str, rate: float, shift: float) -> list[dict]:
+    """The runs of our controller and detector with every module on ``threshold: auto``:
+    each of this set-up's and rate's runs of our controller again, events ``shift`` later."""
+    out = []
+    for spec in plan:
+        if (spec["setup"], spec["rate"], spec["controller"]) != (setup, rate, "ours"):
+            continue
+        raw = with_auto(spec["raw"], shift)
+        case = None if spec["case"] is None else {**spec["case"],
+                                                  "onset": spec["case"]["onset"] + shift}
+        out.append({**spec, "controller": AUTO, "case": case, "raw": raw,
+                    "cost": job_cost(raw, "ours")})
+    return out
 
 
 def _str_keys(d):

@@ -11,6 +11,9 @@ from mrr_sim_bridge import baselines
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.campaign.matrix import DETECTORS
 
+AUTO = "ours_auto"     # our controller and detector, every module on threshold: auto
+OBSERVABLE = 0.2       # lost torque / pre-fault peak |tau_c| from which a fault is observable
+
 
 def _rms(x: np.ndarray) -> float | None:
     x = x[np.isfinite(x)]
@@ -20,7 +23,11 @@ def _rms(x: np.ndarray) -> float | None:
 def run_job(spec: dict) -> dict:
     """Run one closed loop (in a worker) and reduce it to the numbers the report needs."""
     scen = scenario_mod.from_dict(spec["raw"])
-    trace = baselines.simulate(scen, spec["controller"], detectors=DETECTORS)
+    auto = spec["controller"] == AUTO
+    trace = baselines.simulate(scen, "ours" if auto else spec["controller"],
+                               detectors=DETECTORS)
+    if auto:        # the self-commissioned detector: its normalised test, flag above 1
+        trace.residuals["ours"] = trace.statistic
     t = trace.t
     names = list(trace.names)
     arm = scen.modules[0].config.detector.arm_delay
@@ -34,6 +41,8 @@ def run_job(spec: dict) -> dict:
                                for d, r in trace.residuals.items()}
         return out
     thresholds = spec["thresholds"]
+    if auto:
+        thresholds = {**thresholds, "ours": dict.fromkeys(names, 1.0)}
     err = trace.q - trace.q_d
     det: dict[str, dict] = {}
     if spec["kind"] == "fault":
@@ -43,6 +52,11 @@ def run_job(spec: dict) -> dict:
         pre = armed & (t < onset)
         post = armed & (t >= onset)
         out["fault_free_time_s"] = max(0.0, onset - arm)
+        lost = (1.0 - case["severity"]) * np.abs(trace.tau_c[:, j])
+        peak = float(np.max(np.abs(trace.tau_c[pre, j]))) if pre.any() else 0.0
+        seen = np.flatnonzero(post & (lost >= OBSERVABLE * peak))
+        t_obs = float(t[seen[0]]) if seen.size else None
+        out["observable_s"] = None if t_obs is None else t_obs - onset
         for d, r in trace.residuals.items():
             thr = [thresholds[d][n] for n in names]
             alarms = sum(len(baselines.alarm_episodes(t, r[:, i], thr[i], pre))
@@ -52,6 +66,8 @@ def run_job(spec: dict) -> dict:
                             for i in range(len(names)) if i != j)
             det[d] = {"false_alarms": alarms,
                       "latency_s": float(t[hit[0]] - onset) if hit.size else None,
+                      "obs_latency_s": (max(0.0, float(t[hit[0]]) - t_obs)
+                                        if hit.size and t_obs is not None else None),
                       "isolation_error": bool(isolation),
                       "margin": float(thr[j] / np.max(np.abs(r[pre, j]))) if pre.any() else None}
         before, after = t < onset, t >= onset

@@ -4,12 +4,16 @@ the jobs run (rate, thresholds, fault-free variants, drawn fault cases)."""
 from __future__ import annotations
 
 import copy
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from mrr_ftc_nodes.core.params import DetectorConfig
 from mrr_sim_bridge import baselines, calibration
 from mrr_sim_bridge import scenario as scenario_mod
+from mrr_sim_bridge.campaign import chains
 from mrr_sim_bridge.scenario_files import resolve_config
 
 DETECTORS = baselines.DETECTORS
@@ -30,12 +34,35 @@ class Setup:
     payload_range: tuple[float, float]  # kg added in the payload variant
     offset_range: tuple[float, float]   # |final offset| of the drift variant [N m]
     onset_range: tuple[float, float]
+    period: float = 2.0 * math.pi       # of the desired trajectory [s]
+    build: Callable[[], dict] | None = None   # the scenario mapping, instead of a file
+    controllers: tuple[str, ...] | None = None   # None: the matrix's
+
+
+def _chain(n: int) -> Setup:
+    return Setup(f"chain{n}", (1.0, 2.0), (0.5, 3.0), (1.0, 4.0), (3.0, 12.0), chains.PERIOD,
+                 lambda: chains.chain_raw(n), ("ours",))
 
 
 SETUPS = {
     "sec5": Setup("paper_sec5", (1.0, 2.0), (0.5, 3.0), (1.0, 4.0), (3.0, 12.0)),
-    "sec6": Setup("paper_sec6", (0.5, 1.0), (0.25, 1.5), (0.05, 0.3), (2.0, 8.0)),
+    "sec6": Setup("paper_sec6", (0.5, 1.0), (0.25, 1.5), (0.05, 0.3), (2.0, 8.0),
+                  4.0 * math.pi ** 2 / 8.0),
+    **{f"chain{n}": _chain(n) for n in (2, 4, 6)},
 }
+TITLES = {"sec5": "Section V chain (3 modules)", "sec6": "Section VI module",
+          **{f"chain{n}": f"reconfigured chain of {n} modules (never calibrated)"
+             for n in (2, 4, 6)}}
+
+
+def auto_shift(setup: Setup) -> float:
+    """How much later a case's onset (and a fault-free run's events) come in the runs of
+    ``threshold: auto``: the smallest whole number of trajectory periods that covers the
+    arming delay and the commissioning window, so the fault meets the same phase of the
+    motion as in the calibrated runs (a paired comparison)."""
+    d = DetectorConfig()
+    window = d.arm_delay + d.commissioning_time
+    return setup.period * math.ceil(window / setup.period - 1e-9)
 
 
 @dataclass(frozen=True)
@@ -66,17 +93,21 @@ class Matrix:
     onset_range: tuple[float, float] | None = None   # None: the set-up's
     cases: tuple[FaultCase, ...] | None = None       # explicit fault cases instead of drawn
     seed: int = 0
+    auto: bool = True       # also run our controller with every module on threshold: auto
 
 
-FULL = Matrix()
-QUICK = Matrix(severities=(0.8, 0.4), repeats={"sec5": 1, "sec6": 1}, after_onset=5.0,
+FULL = Matrix(setups=("sec5", "sec6", "chain2", "chain4", "chain6"),
+              repeats={"sec5": 3, "sec6": 5, "chain2": 1, "chain4": 1, "chain6": 1})
+QUICK = Matrix(setups=("sec5", "sec6", "chain4"), severities=(0.8, 0.4),
+               repeats={"sec5": 1, "sec6": 1, "chain4": 1}, after_onset=5.0,
                fault_free_repeats=1, fault_free_duration=10.0, calibration_duration=8.0,
                calibration_seeds=1, calibration_payloads=1, onset_range=(2.0, 4.0))
 
 
 def base_raw(setup: Setup) -> dict:
     """The set-up's scenario file without its faults and threshold file."""
-    raw = scenario_mod.load_raw(resolve_config(setup.scenario))
+    raw = (setup.build() if setup.build is not None
+           else scenario_mod.load_raw(resolve_config(setup.scenario)))
     raw = calibration.fault_free(raw)
     raw.pop("evaluation", None)
     return raw
@@ -86,6 +117,17 @@ def with_rate(raw: dict, rate: float, duration: float) -> dict:
     out = copy.deepcopy(raw)
     out["control_rate"] = float(rate)
     out["duration"] = float(duration)
+    return out
+
+
+def with_auto(raw: dict, shift: float) -> dict:
+    """Every module on ``threshold: auto``, every event ``shift`` seconds later and the run
+    as much longer."""
+    out = copy.deepcopy(raw)
+    for m in out["modules"]:
+        m.setdefault("detector", {})["threshold"] = "auto"
+    out["events"] = [{**ev, "t": round(ev["t"] + shift, 4)} for ev in out.get("events", [])]
+    out["duration"] = float(out["duration"]) + shift
     return out
 
 

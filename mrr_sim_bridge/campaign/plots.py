@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mrr_sim_bridge.campaign.jobs import AUTO
 from mrr_sim_bridge.campaign.matrix import CONTROLLERS, DETECTORS, Matrix
 from mrr_sim_bridge.report import save_figure
 
@@ -25,14 +26,15 @@ def write_plots(runs: list[dict], summary: list[dict], matrix: Matrix, out: Path
     fig, axes = plt.subplots(1, ncol, figsize=(4.2 * ncol, 4.0), squeeze=False)
     for ax, (s, rate) in zip(axes[0], cells, strict=True):
         data, labels = [], []
-        for d in DETECTORS:
+        for ctrl, d in [(AUTO, "ours"), *(("ours", d) for d in DETECTORS)]:
             lat = [1e3 * x["detectors"][d]["latency_s"] for x in runs
-                   if x["setup"] == s and x["rate"] == rate and x["controller"] == "ours"
+                   if x["setup"] == s and x["rate"] == rate and x["controller"] == ctrl
                    and x["kind"] == "fault" and x["detectors"][d]["latency_s"] is not None]
             n = sum(1 for x in runs if x["setup"] == s and x["rate"] == rate
-                    and x["controller"] == "ours" and x["kind"] == "fault")
-            data.append(lat or [np.nan])
-            labels.append(f"{d}\n{len(lat)}/{n}")
+                    and x["controller"] == ctrl and x["kind"] == "fault")
+            if n:
+                data.append(lat or [np.nan])
+                labels.append(f"{'ours (auto)' if ctrl == AUTO else d}\n{len(lat)}/{n}")
         for k, lat in enumerate(data):
             jitter = np.linspace(-0.15, 0.15, len(lat)) if len(lat) > 1 else [0.0]
             ax.scatter(k + 1 + np.asarray(jitter), lat, s=10, alpha=0.6)
@@ -49,8 +51,9 @@ def write_plots(runs: list[dict], summary: list[dict], matrix: Matrix, out: Path
     kinds = ("fault", *matrix.fault_free)
     for ax, (s, rate) in zip(axes[0], cells, strict=True):
         rows = [r for r in summary if r["setup"] == s and r["rate"] == rate]
+        order = (*CONTROLLERS, AUTO)
         rows.sort(key=lambda r: (DETECTORS.index(r["detector"]),
-                                 CONTROLLERS.index(r["controller"])))
+                                 order.index(r["controller"])))
         bottom = np.zeros(len(rows))
         for kind in kinds:
             vals = np.array([r["false_alarms_by_kind"].get(kind, 0) for r in rows], float)

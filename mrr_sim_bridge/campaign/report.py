@@ -2,16 +2,21 @@
 where ours is ahead) and the markdown of ``report.md``."""
 from __future__ import annotations
 
-from mrr_sim_bridge.campaign.matrix import DETECTORS, Matrix
+from mrr_sim_bridge.campaign.jobs import AUTO
+from mrr_sim_bridge.campaign.matrix import DETECTORS, TITLES, Matrix
+
+OURS_AUTO = "ours, self-commissioned (threshold: auto)"
+OURS_CALIBRATED = "ours, calibrated threshold (paper's test)"
 
 
 def method_rows(summary: list[dict], setup: str, rate: float) -> list[tuple[str, dict]]:
-    """The headline's methods: our controller with each detector, each baseline controller
-    with our detector, and the fully centralised pair."""
+    """The headline's methods: ours self-commissioned (the reference of the findings) and
+    calibrated, our controller with each baseline detector, each baseline controller with our
+    (calibrated) detector, and the fully centralised pair."""
     cell = {(r["controller"], r["detector"]): r for r in summary
             if r["setup"] == setup and r["rate"] == rate}
     out = []
-    for label, key in (("ours", ("ours", "ours")),
+    for label, key in ((OURS_AUTO, (AUTO, "ours")), (OURS_CALIBRATED, ("ours", "ours")),
                        ("paper observer (sign, Euler)", ("ours", "paper_observer")),
                        ("tracking-error threshold", ("ours", "tracking_error")),
                        ("GMO (centralised)", ("ours", "gmo")),
@@ -30,13 +35,17 @@ def _f(x, fmt="{:.3g}", none="–"):
 
 def headline_table(summary: list[dict], setup: str, rate: float) -> list[str]:
     lines = ["| method (controller / detector) | detection rate | median latency ms | "
-             "p95 latency ms | false alarms /h | missed | isolation errors | "
+             "p95 latency ms | K_τ ≤ 0.6: detected, median / p95 ms | p95 from observable "
+             "ms (K_τ ≤ 0.6) | false alarms /h | missed | isolation errors | "
              "RMS before mrad | RMS after mrad | K̂_τ error |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for label, r in method_rows(summary, setup, rate):
         lines.append(
             f"| {label} | {r['detected']}/{r['faults']} ({_f(r['detection_rate'], '{:.0%}')})"
             f" | {_f(r['median_latency_ms'], '{:.0f}')} | {_f(r['p95_latency_ms'], '{:.0f}')} "
+            f"| {r['strong_detected']}/{r['strong_faults']}, "
+            f"{_f(r['strong_median_ms'], '{:.0f}')} / {_f(r['strong_p95_ms'], '{:.0f}')} "
+            f"| {_f(r['p95_obs_latency_ms'], '{:.0f}')} "
             f"| {_f(r['false_alarms_per_hour'], '{:.0f}')} ({r['false_alarms']} in "
             f"{60 * r['fault_free_hours']:.0f} min) | {r['missed']} | {r['isolation_errors']} "
             f"| {_f(r['rms_before_mrad'], '{:.3f}')} | {_f(r['rms_after_mrad'], '{:.3f}')} "
@@ -92,7 +101,7 @@ def findings(summary: list[dict], matrix: Matrix) -> tuple[list[str], list[str]]
             ours = rows[0][1]
             where = f"{s} @ {rate:g} Hz"
             for label, r in rows[1:]:
-                is_detector = r["controller"] == "ours"
+                is_detector = r["controller"] in ("ours", AUTO)
                 both = r["controller"] != "ours" and r["detector"] != "ours"
                 checks = (detector_checks + controller_checks[:3] if both
                           else detector_checks if is_detector else controller_checks)
@@ -141,7 +150,7 @@ def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall:
         for rate in matrix.rates:
             if not method_rows(summary, s, rate):
                 continue
-            title = {"sec5": "Section V chain (3 modules)", "sec6": "Section VI module"}[s]
+            title = TITLES[s]
             lines += [f"## {title}, {rate:g} Hz", ""] + headline_table(summary, s, rate) + [""]
     loses, wins = findings(summary, matrix)
     lines += ["## Where a baseline beats ours", ""]
@@ -153,14 +162,16 @@ def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall:
                   f"K_τ={s:g}" for s in matrix.severities) + " |",
               "|---|---|---|" + "---|" * len(matrix.severities)]
     for r in summary:
-        if r["controller"] != "ours":
+        if r["controller"] not in ("ours", AUTO) or (r["controller"] == AUTO
+                                                      and r["detector"] != "ours"):
             continue
         cells = []
         for sev in matrix.severities:
             b = r["by_severity"].get(float(sev))
             cells.append("–" if b is None else
                          f"{b['rate']:.0%}, {_f(b['median_ms'], '{:.0f}')} ms")
-        lines.append(f"| {r['setup']} | {r['rate']:g} | {r['detector']} | "
+        detector = "ours (auto)" if r["controller"] == AUTO else r["detector"]
+        lines.append(f"| {r['setup']} | {r['rate']:g} | {detector} | "
                      + " | ".join(cells) + " |")
     lines += ["", "## False alarms by fault-free condition (every controller × detector)", "",
               "Alarm episodes; `before onset` = the fault-free part of the faulted runs.", "",

@@ -7,6 +7,8 @@ import numpy as np
 
 from mrr_sim_bridge.campaign.matrix import DETECTORS, Matrix
 
+STRONG = 0.6   # severities K_tau <= this: the latency-from-observability figure (issue 11)
+
 
 def _pct(values: list[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
@@ -29,6 +31,12 @@ def summarise(runs: list[dict], matrix: Matrix) -> list[dict]:
         for d in DETECTORS:
             lat = [r["detectors"][d]["latency_s"] for r in faults]
             hits = [v for v in lat if v is not None]
+            obs = [r["detectors"][d].get("obs_latency_s") for r in faults
+                   if r["case"]["severity"] <= STRONG]
+            obs = [v for v in obs if v is not None]
+            strong = [r["detectors"][d]["latency_s"] for r in faults
+                      if r["case"]["severity"] <= STRONG]
+            strong_hits = [v for v in strong if v is not None]
             fa = sum(r["detectors"][d]["false_alarms"] for r in rs)
             fa_kind = {k: sum(r["detectors"][d]["false_alarms"] for r in rs if r["kind"] == k)
                        for k in ("fault", *matrix.fault_free)}
@@ -45,6 +53,10 @@ def summarise(runs: list[dict], matrix: Matrix) -> list[dict]:
                 "missed": len(faults) - len(hits),
                 "median_latency_ms": _ms(_median(hits)),
                 "p95_latency_ms": _ms(_pct(hits, 95.0)),
+                "p95_obs_latency_ms": _ms(_pct(obs, 95.0)),
+                "strong_faults": len(strong), "strong_detected": len(strong_hits),
+                "strong_median_ms": _ms(_median(strong_hits)),
+                "strong_p95_ms": _ms(_pct(strong_hits, 95.0)),
                 "false_alarms": fa, "fault_free_hours": free_time / 3600.0,
                 "false_alarms_per_hour": fa / (free_time / 3600.0) if free_time > 0 else None,
                 "false_alarms_by_kind": fa_kind,

@@ -6,6 +6,7 @@ change, offset drift), nor does ours."""
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -37,13 +38,15 @@ def test_writes_report_runs_thresholds_and_plots(result):
     res, out = result
     report = (out / "report.md").read_text()
     assert "## Section V chain (3 modules), 1000 Hz" in report
-    for label in ("| ours |", "GMO (centralised)", "tracking-error threshold",
+    for label in ("| ours, self-commissioned (threshold: auto) |",
+                  "| ours, calibrated threshold (paper's test) |",
+                  "GMO (centralised)", "tracking-error threshold",
                   "paper observer", "computed torque (centralised)",
                   "## Where a baseline beats ours", "## Where ours is ahead"):
         assert label in report
     runs = json.loads((out / "runs.json").read_text())
-    # 2 controllers x (2 faults + 2 fault-free runs)
-    assert len(runs) == len(res.runs) == 8
+    # 2 controllers x (2 faults + 2 fault-free runs), and ours again on threshold: auto
+    assert len(runs) == len(res.runs) == 12
     for name in ("latency.png", "false_alarms.png", "tracking_rms.png"):
         assert (out / name).stat().st_size > 10_000
     thresholds = json.loads((out / "thresholds.json").read_text())
@@ -51,7 +54,7 @@ def test_writes_report_runs_thresholds_and_plots(result):
         cell = thresholds["sec5"]["1000.0"][ctrl]
         assert set(cell) == set(campaign.DETECTORS)
         assert all(v > 0 for per in cell.values() for v in per.values())
-    assert len(res.summary) == 2 * len(campaign.DETECTORS)
+    assert len(res.summary) == 3 * len(campaign.DETECTORS)
 
 
 def test_ours_detects_both_section_v_faults(result):
@@ -64,6 +67,19 @@ def test_ours_detects_both_section_v_faults(result):
         assert r["detectors"]["ours"]["false_alarms"] == 0
         assert not r["detectors"]["ours"]["isolation_error"]
     assert row(res.summary, "ours", "ours")["detection_rate"] == 1.0
+
+
+def test_self_commissioned_detector_finds_both_faults_with_no_false_alarm(result):
+    res, _ = result
+    runs = [r for r in res.runs if r["controller"] == "ours_auto"]
+    shift = 4.0 * math.pi               # two periods of the Section V trajectory
+    assert sorted(r["case"]["onset"] for r in runs if r["kind"] == "fault") == \
+        pytest.approx([7.0 + shift, 15.0 + shift])
+    for r in runs:
+        assert r["detectors"]["ours"]["false_alarms"] == 0, r["kind"]
+        if r["kind"] == "fault":
+            latency = r["detectors"]["ours"]["latency_s"]
+            assert latency is not None and latency <= 0.020, r["case"]
 
 
 def test_momentum_observer_detects_the_joint_1_fault(result):
