@@ -1,0 +1,104 @@
+"""The envelope test and the self-commissioning of the detector (threshold: auto), on
+synthetic signals whose envelope is known: the stick indicator raises the residual threshold
+while the joint is held and for a few stick_memory after; the learned thresholds are the
+margins times what commissioning saw; a K_tau drop during commissioning raises the flag and
+starts the window again."""
+import math
+
+import pytest
+
+from mrr_ftc_nodes.core.commissioning import EnvelopeLearner
+from mrr_ftc_nodes.core.detector import FaultDetector
+from mrr_ftc_nodes.core.params import ConfigError, DetectorConfig, build_module_config
+
+DT = 0.001
+
+
+def test_only_a_numeric_threshold_is_the_papers_test():
+    envelope = FaultDetector(DetectorConfig(threshold=0.1, arm_delay=0.0))
+    paper = FaultDetector(DetectorConfig(threshold=0.1, arm_delay=0.0, method="threshold"))
+    samples = [(0.0, 0.5), (0.05, 0.0), (0.0999, 0.0), (0.1001, 0.0), (0.2, 1.0)]
+    for k, (r, qdot) in enumerate(samples):
+        assert envelope.update(k * DT, r, qdot, 0.01) == paper.update(k * DT, r, qdot, 0.01)
+    assert envelope.detections == paper.detections == [3 * DT]
+
+
+def test_stick_term_raises_the_threshold_while_stuck_and_decays_with_stick_memory():
+    det = FaultDetector(DetectorConfig(threshold=0.01, stick_threshold=0.09, arm_delay=0.0,
+                                       stick_speed=0.01, stick_memory=0.02))
+    assert not det.update(0.0, 0.05, 0.0)           # stuck: threshold 0.01 + 0.09
+    assert det.statistic == pytest.approx(0.5)
+    # moving fast again: z decays as exp(-t/20 ms); 0.05 stays below 0.01 + 0.09 z until
+    # z < 4/9, i.e. t > 20 ms * ln(9/4) = 16.2 ms
+    t_flag = None
+    for k in range(1, 40):
+        if det.update(k * DT, 0.05, 1.0):
+            t_flag = k * DT
+            break
+    assert t_flag == pytest.approx(0.02 * math.log(9 / 4), abs=1.5 * DT)
+
+
+def test_tracking_error_and_k_hat_channels_each_raise_the_flag():
+    cfg = dict(threshold=1.0, tracking_threshold=1e-3, k_threshold=0.8, arm_delay=0.0)
+    det = FaultDetector(DetectorConfig(**cfg))
+    assert not det.update(0.0, 0.0, 1.0, 0.9e-3, 0.81)
+    assert det.update(DT, 0.0, 1.0, 1.1e-3, 0.81)
+    det = FaultDetector(DetectorConfig(**cfg))
+    assert det.update(0.0, 0.0, 1.0, 0.0, 0.79)
+
+
+def test_learner_takes_the_margins_over_the_window():
+    learner = EnvelopeLearner(duration=1.0, margin=2.0, stick_margin=3.0, k_step=0.1,
+                              motion_speed=0.01)
+    done = False
+    for k in range(2000):
+        stuck = k % 100 == 0
+        r = 0.06 if stuck else 0.004 + 0.001 * (k % 2)    # largest moving residual 0.005
+        k_hat = 0.97 if k == 700 else 1.0                  # a dip in the second half
+        done = learner.add(DT, r, 2e-4, 0.0 if stuck else 1.0, 1.0 if stuck else 0.0, k_hat)
+        if done:
+            break
+    assert done and learner.motion_time == pytest.approx(1.0)
+    residual, tracking = learner.envelopes()
+    assert residual.c0 == pytest.approx(2.0 * 0.005)
+    # the stuck samples (z = 1) fall in the top bin, read at its lower edge z = 0.95
+    assert residual.at(0.95) == pytest.approx(3.0 * 0.06)
+    assert residual.at(1.0) >= 3.0 * 0.06
+    assert tracking.c0 == pytest.approx(4e-4)
+    assert learner.k_threshold() == pytest.approx(0.9)       # 1 - 2 x 0.03 = 0.94 > 0.9
+
+
+def detector_auto(**extra):
+    return FaultDetector(DetectorConfig(arm_delay=0.0, commissioning_time=2.0, **extra))
+
+
+def test_auto_arms_after_the_window_of_motion_and_detects_above_what_it_learned():
+    det = detector_auto()
+    k = 0
+    while det.commissioning:
+        assert not det.update(k * DT, 0.004 * math.sin(k * 0.01), 0.5, 1e-4, 1.0)
+        k += 1
+        assert k < 5000
+    assert k * DT == pytest.approx(2.0, abs=2 * DT)
+    assert det.threshold == pytest.approx(2.0 * 0.004, rel=1e-3)
+    assert not det.update(k * DT, 0.0075, 0.5, 1e-4, 1.0)
+    assert det.update((k + 1) * DT, 0.0085, 0.5, 1e-4, 1.0)
+
+
+def test_fault_during_commissioning_flags_through_k_hat_and_restarts_the_window():
+    det = detector_auto()
+    for k in range(1500):                                # 1.5 s of motion learned
+        det.update(k * DT, 0.004, 0.5, 1e-4, 1.0)
+    assert det.commissioning and det.commissioned_time == pytest.approx(1.5, abs=2 * DT)
+    assert det.update(1.5, 0.05, 0.5, 1e-4, 0.6)          # K_tau estimate 0.6 < guard 0.7
+    assert det.fault and det.commissioning and det.commissioned_time == 0.0
+    assert not det.update(1.501, 0.05, 0.5, 1e-4, 0.6)    # guard waits 1 s of motion again
+
+
+def test_threshold_is_a_number_or_auto():
+    assert build_module_config({"detector": {"threshold": "auto"}}).detector.auto
+    assert build_module_config({"detector": {"threshold": 0.02}}).detector.threshold == 0.02
+    with pytest.raises(ConfigError, match=r"detector.threshold: must be > 0 or auto, got 'x'"):
+        build_module_config({"detector": {"threshold": "x"}})
+    with pytest.raises(ConfigError, match=r"detector.threshold: must be > 0 or auto"):
+        build_module_config({"detector": {"threshold": -1.0}})
