@@ -34,7 +34,8 @@ of its method from its own signals, :mod:`mrr_ftc_nodes.core.commissioning`, dur
 is True (the module reports WARN "commissioning") and the residual test is not applied.
 A fault during commissioning: the K_tau estimate still reports it, and when it falls below
 ``commissioning_k_guard`` the flag is raised (a rising edge like any detection) and the
-commissioning restarts, so the envelope armed later is learned on the actuator as it is then.
+commissioning restarts, so the envelope armed later is learned on the actuator as it is then
+(the guard stays off while the flag is raised: it would restart the window for ever).
 A milder fault during commissioning is learned as normal (a limit: it is not flagged, later
 faults are detected against it).
 
@@ -161,7 +162,7 @@ class FaultDetector:
             return False
         learner = self.learner
         if learner is not None:
-            guarding = learner.motion_time >= GUARD_AFTER_S
+            guarding = learner.motion_time >= GUARD_AFTER_S and not self.fault
             self.statistic = ((1.0 - k_hat) / (1.0 - cfg.commissioning_k_guard) if guarding
                               else 0.0)
             if guarding and k_hat < cfg.commissioning_k_guard:

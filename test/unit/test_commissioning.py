@@ -92,7 +92,9 @@ def test_fault_during_commissioning_flags_through_k_hat_and_restarts_the_window(
     assert det.commissioning and det.commissioned_time == pytest.approx(1.5, abs=2 * DT)
     assert det.update(1.5, 0.05, 0.5, 1e-4, 0.6)          # K_tau estimate 0.6 < guard 0.7
     assert det.fault and det.commissioning and det.commissioned_time == 0.0
-    assert not det.update(1.501, 0.05, 0.5, 1e-4, 0.6)    # guard waits 1 s of motion again
+    for k in range(1, 2100):           # the fault stays: learned as it is, armed after 2 s
+        det.update(1.5 + k * DT, 0.004, 0.5, 1e-4, 0.6)
+    assert not det.commissioning and det.detections == [1.5]
 
 
 def test_threshold_is_a_number_or_auto():
