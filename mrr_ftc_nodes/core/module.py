@@ -93,13 +93,8 @@ class JointModuleCore:
         self._t_prev = t
         residual = self.observer.update(dt, qdot, tau_s, self._tau_applied)
         self._residual = residual
-        if self._handing_over:
-            self.detector.rearm()          # armed arm_delay after the hand-over, not during
         q_d, qdot_d, qddot_d = self.trajectory(t)
         sensor_now = self.isolation.observe(dt, q, qdot, tau_s, self._tau_applied, qdot_d)
-        self.detector.update(t, residual)
-        rising = self._update_flag(t, sensor_now)
-        k_hat = self._update_health(dt, qdot, tau_s)
         if first:
             self._start_blend(t, q - q_d, qdot - qdot_d)
         adapt = True
@@ -107,7 +102,12 @@ class JointModuleCore:
             q_d0 = q_d
             q_d, qdot_d, qddot_d = self._blended(t, q_d, qdot_d, qddot_d)
             adapt = abs(q_d - q_d0) <= self.config.controller.start_adaptation_hold
+        if self._handing_over:
+            self.detector.rearm()          # armed arm_delay after the hand-over, not during
         self._handing_over = not adapt
+        self.detector.update(t, residual, qdot, q - q_d, self.health.k_hat)
+        rising = self._update_flag(t, sensor_now)     # K_tau restarted or frozen by class
+        k_hat = self._update_health(dt, qdot, tau_s)
         out = self.controller.update(self.control_period, q, qdot, tau_s, q_d, qdot_d, qddot_d,
                                      adapt and not self.encoder_off)
         tau_c = 0.0 if self.encoder_off else out.tau_c
@@ -242,6 +242,10 @@ class JointModuleCore:
             message = f"{cls} fault latched at t = {t0:.3f} s"
         elif self.samples == 0:
             level, message, state = st.OK, "waiting for measurements", "waiting"
+        elif self.detector.commissioning:
+            level, state = st.WARN, "commissioning"
+            message = (f"commissioning: {self.detector.commissioned_time:.1f} of "
+                       f"{self.config.detector.commissioning_time:g} s of motion learned")
         else:
             level, message, state = st.OK, "tracking", OK
         return st.Status(level, message, {

@@ -14,6 +14,9 @@ from mrr_sim_bridge.baselines.simulation import trace_recorder
 from mrr_sim_bridge.campaign.matrix import DETECTORS
 from mrr_sim_bridge.run_recording import write_mcap
 
+AUTO = "ours_auto"     # our controller and detector, every module on threshold: auto
+OBSERVABLE = 0.2       # lost torque / pre-fault peak |tau_c| from which a fault is observable
+
 
 def _rms(x: np.ndarray) -> float | None:
     x = x[np.isfinite(x)]
@@ -57,7 +60,11 @@ def run_job(spec: dict) -> dict:
     with ``spec["mcap"]`` (a path) also write the run there as MCAP, with our detector's
     residual and flag on the modules' topics (:mod:`mrr_sim_bridge.run_recording`)."""
     scen = scenario_mod.from_dict(spec["raw"])
-    trace = baselines.simulate(scen, spec["controller"], detectors=DETECTORS)
+    auto = spec["controller"] == AUTO
+    trace = baselines.simulate(scen, "ours" if auto else spec["controller"],
+                               detectors=DETECTORS)
+    if auto:        # the self-commissioned detector: its normalised test, flag above 1
+        trace.residuals["ours"] = trace.statistic
     if spec.get("mcap"):
         write_mcap(Path(spec["mcap"]), scen,
                    trace_recorder(trace, trace.residuals["ours"], trace.ours_fault))
@@ -76,6 +83,8 @@ def run_job(spec: dict) -> dict:
                                for d, r in trace.residuals.items()}
         return out
     thresholds = spec["thresholds"]
+    if auto:
+        thresholds = {**thresholds, "ours": dict.fromkeys(names, 1.0)}
     err = trace.q - trace.q_d
     det: dict[str, dict] = {}
     case = spec["case"]
@@ -93,6 +102,11 @@ def run_job(spec: dict) -> dict:
         pre = armed & (t < onset)
         post = armed & (t >= onset)
         out["fault_free_time_s"] = max(0.0, onset - arm)
+        lost = (1.0 - case["severity"]) * np.abs(trace.tau_c[:, j])
+        peak = float(np.max(np.abs(trace.tau_c[pre, j]))) if pre.any() else 0.0
+        seen = np.flatnonzero(post & (lost >= OBSERVABLE * peak))
+        t_obs = float(t[seen[0]]) if seen.size else None
+        out["observable_s"] = None if t_obs is None else t_obs - onset
         for d, r in trace.residuals.items():
             thr = [thresholds[d][n] for n in names]
             alarms = sum(len(baselines.alarm_episodes(t, r[:, i], thr[i], pre))
@@ -102,6 +116,8 @@ def run_job(spec: dict) -> dict:
                             for i in range(len(names)) if i != j)
             det[d] = {"false_alarms": alarms,
                       "latency_s": float(t[hit[0]] - onset) if hit.size else None,
+                      "obs_latency_s": (max(0.0, float(t[hit[0]]) - t_obs)
+                                        if hit.size and t_obs is not None else None),
                       "isolation_error": bool(isolation),
                       "margin": float(thr[j] / np.max(np.abs(r[pre, j]))) if pre.any() else None}
         before, after = t < onset, t >= onset

@@ -4,12 +4,16 @@ the jobs run (rate, thresholds, fault-free variants, drawn fault cases)."""
 from __future__ import annotations
 
 import copy
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from mrr_ftc_nodes.core.params import DetectorConfig
 from mrr_sim_bridge import baselines, calibration
 from mrr_sim_bridge import scenario as scenario_mod
+from mrr_sim_bridge.campaign import chains
 from mrr_sim_bridge.scenario_files import resolve_config
 
 DETECTORS = baselines.DETECTORS
@@ -30,16 +34,38 @@ class Setup:
     payload_range: tuple[float, float]  # kg added in the payload variant
     offset_range: tuple[float, float]   # |final offset| of the drift variant [N m]
     onset_range: tuple[float, float]
+    period: float = 2.0 * math.pi       # of the desired trajectory [s]
+    build: Callable[[], dict] | None = None   # the scenario mapping, instead of a file
+    controllers: tuple[str, ...] | None = None   # None: the matrix's
     sensor_offset_range: tuple[float, float] = (15.0, 40.0)   # |offset step| [N m]
     encoder_offset_range: tuple[float, float] = (0.002, 0.02)  # |encoder offset jump| [rad]
     noise_burst: float = 5.0            # std of a torque-sensor noise burst [N m]
 
 
+def _chain(n: int) -> Setup:
+    return Setup(f"chain{n}", (1.0, 2.0), (0.5, 3.0), (1.0, 4.0), (3.0, 12.0), chains.PERIOD,
+                 lambda: chains.chain_raw(n), ("ours",))
+
+
 SETUPS = {
     "sec5": Setup("paper_sec5", (1.0, 2.0), (0.5, 3.0), (1.0, 4.0), (3.0, 12.0)),
     "sec6": Setup("paper_sec6", (0.5, 1.0), (0.25, 1.5), (0.05, 0.3), (2.0, 8.0),
-                  sensor_offset_range=(0.5, 2.0), noise_burst=0.5),
+                  4.0 * math.pi ** 2 / 8.0, sensor_offset_range=(0.5, 2.0), noise_burst=0.5),
+    **{f"chain{n}": _chain(n) for n in (2, 4, 6)},
 }
+TITLES = {"sec5": "Section V chain (3 modules)", "sec6": "Section VI module",
+          **{f"chain{n}": f"reconfigured chain of {n} modules (never calibrated)"
+             for n in (2, 4, 6)}}
+
+
+def auto_shift(setup: Setup) -> float:
+    """How much later a case's onset (and a fault-free run's events) come in the runs of
+    ``threshold: auto``: the smallest whole number of trajectory periods that covers the
+    arming delay and the commissioning window, so the fault meets the same phase of the
+    motion as in the calibrated runs (a paired comparison)."""
+    d = DetectorConfig()
+    window = d.arm_delay + d.commissioning_time
+    return setup.period * math.ceil(window / setup.period - 1e-9)
 
 # sensor-fault rows of the campaign: (label, scenario event key, true class)
 SENSOR_KINDS = {
@@ -100,11 +126,15 @@ class Matrix:
     cases: tuple[FaultCase, ...] | None = None       # explicit fault cases instead of drawn
     seed: int = 0
     sensor_kinds: tuple[str, ...] = tuple(SENSOR_KINDS)
+    # sensor-fault rows of the paper's set-ups only (the reconfigured chains: actuator faults)
     sensor_repeats: dict = field(default_factory=lambda: {"sec5": 2, "sec6": 4})
+    auto: bool = True       # also run our controller with every module on threshold: auto
 
 
-FULL = Matrix()
-QUICK = Matrix(severities=(0.8, 0.4), repeats={"sec5": 1, "sec6": 1}, after_onset=5.0,
+FULL = Matrix(setups=("sec5", "sec6", "chain2", "chain4", "chain6"),
+              repeats={"sec5": 3, "sec6": 5, "chain2": 1, "chain4": 1, "chain6": 1})
+QUICK = Matrix(setups=("sec5", "sec6", "chain4"), severities=(0.8, 0.4),
+               repeats={"sec5": 1, "sec6": 1, "chain4": 1}, after_onset=5.0,
                fault_free_repeats=1, fault_free_duration=10.0, calibration_duration=8.0,
                calibration_seeds=1, calibration_payloads=1, onset_range=(2.0, 4.0),
                sensor_repeats={"sec5": 1, "sec6": 1})
@@ -112,7 +142,8 @@ QUICK = Matrix(severities=(0.8, 0.4), repeats={"sec5": 1, "sec6": 1}, after_onse
 
 def base_raw(setup: Setup) -> dict:
     """The set-up's scenario file without its faults and threshold file."""
-    raw = scenario_mod.load_raw(resolve_config(setup.scenario))
+    raw = (setup.build() if setup.build is not None
+           else scenario_mod.load_raw(resolve_config(setup.scenario)))
     raw = calibration.fault_free(raw)
     raw.pop("evaluation", None)
     return raw
@@ -122,6 +153,17 @@ def with_rate(raw: dict, rate: float, duration: float) -> dict:
     out = copy.deepcopy(raw)
     out["control_rate"] = float(rate)
     out["duration"] = float(duration)
+    return out
+
+
+def with_auto(raw: dict, shift: float) -> dict:
+    """Every module on ``threshold: auto``, every event ``shift`` seconds later and the run
+    as much longer."""
+    out = copy.deepcopy(raw)
+    for m in out["modules"]:
+        m.setdefault("detector", {})["threshold"] = "auto"
+    out["events"] = [{**ev, "t": round(ev["t"] + shift, 4)} for ev in out.get("events", [])]
+    out["duration"] = float(out["duration"]) + shift
     return out
 
 
@@ -194,7 +236,7 @@ def drawn_sensor_cases(matrix: Matrix, setup_key: str, raw: dict, rng: np.random
     for m in raw["modules"]:
         sensor = m.get("torque_sensor", {})
         for kind in matrix.sensor_kinds:
-            for r in range(matrix.sensor_repeats.get(setup_key, 1)):
+            for r in range(matrix.sensor_repeats.get(setup_key, 0)):
                 sign = float(rng.choice([-1.0, 1.0]))
                 if kind.endswith("_stuck"):
                     value: float | bool = True
