@@ -414,7 +414,14 @@ class BridgeCore:
             return Verdict.INVALID
         if not math.isfinite(value):
             return Verdict.INVALID
-        if self.phase is not Phase.AWAITING or name not in self.attached:
+        if name not in self.attached:
+            return Verdict.UNEXPECTED
+        if self.phase is not Phase.AWAITING:
+            # between steps: an answer to a step already finished is late, not unexpected
+            # (it is what proves a module on probation when lockstep, with nothing else to
+            # await, finishes its steps at once)
+            if self.phase is Phase.IDLE and key <= self.key and self.grid.on_grid(key):
+                return Verdict.LATE
             return Verdict.UNEXPECTED
         if key == self.key:
             return Verdict.DUPLICATE if name in self._answered else Verdict.ACCEPTED

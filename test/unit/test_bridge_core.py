@@ -649,3 +649,29 @@ def test_response_times_are_measured_from_the_samples_to_the_accepted_command():
         # the histogram's resolution is 25 µs: the percentiles are the bin's upper edge
         assert ms <= r["p50_ms"] <= ms + 0.025 + 1e-9
         assert ms <= r["p99_9_ms"] <= ms + 0.025 + 1e-9
+
+
+def test_a_module_on_probation_is_proven_by_an_answer_that_comes_between_steps():
+    """Lockstep with every module lost runs on at once (nothing to await): the answers of a
+    module back on probation then arrive between steps, or for a step already past. Such an
+    answer proves it all the same (seen: a 600 s run where two modules, back after a stall,
+    stayed on probation for good and every command was counted unexpected)."""
+    core = make_core(live=("m1", "m2", "m3"))
+    step = core.begin_step(now=0.0)
+    answer(core, step)
+    core.finish_step()
+    for m in ("m1", "m2", "m3"):
+        lose(core, m, now=1.0)
+    core.set_live("m1", True, now=1.1)
+    assert "m1" in core.probation
+    first = core.begin_step(now=1.2)             # its samples go out to m1
+    core.finish_step()                           # nobody awaited: the step ends at once
+    for _ in range(5):
+        core.begin_step(now=1.2)
+        core.finish_step()
+    assert core.phase is Phase.IDLE
+    verdict = core.offer_command("m1", first.key, ["m1"], [0.0], now=1.3)
+    assert verdict is Verdict.LATE, verdict     # not 'unexpected': it proves m1 is back
+    step = core.begin_step(now=1.4)
+    assert "m1" not in core.probation and core.awaiting == {"m1"}
+    assert core.offer_command("m1", step.key, ["m1"], [0.0], now=1.5) is Verdict.ACCEPTED
