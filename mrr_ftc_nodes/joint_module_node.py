@@ -174,9 +174,14 @@ class JointModuleNode(Node):
     def _after_set_parameters(self, changed: list[Parameter]) -> None:
         self.setup = build_node_setup(self._values())
         previous, self.core = self.core, self._core_of(self.setup)
+        try:        # latched until reset, not until the next parameter change
+            self.core.restore(previous.snapshot())
+            kept = "estimates, latched flag and detections kept"
+        except ValueError as exc:
+            kept = f"learned state not carried over ({exc})"
         self.core.continue_status(previous)
         self.get_logger().info("parameters changed (" + ", ".join(p.name for p in changed)
-                               + "): core rebuilt")
+                               + f"): core rebuilt, {kept}")
         self._log_warnings()
         self._publish_fault(force=True)
 

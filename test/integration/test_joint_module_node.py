@@ -100,6 +100,15 @@ def test_answers_each_measurement_with_a_command_of_the_same_stamp_and_latches_f
                 assert protocol.stamp_key(commands[-1].header.stamp) == \
                     protocol.stamp_key(protocol.to_stamp(t))
             assert spin_until(ex, lambda: faults and faults[-1].data is True)
+            # a run-time parameter change rebuilds the core: the latched flag and the learned
+            # estimates go on (latched until reset, not until the next parameter change)
+            k_hat = node.core.health.k_hat
+            assert node.set_parameters([Parameter("detector.threshold", value=0.06)])[0] \
+                .successful
+            assert node.core.fault and node.core.detector.threshold == 0.06
+            assert node.core.health.k_hat == k_hat
+            assert spin_until(ex, lambda: len(faults) >= 2)       # the heartbeat after it
+            assert faults[-1].data is True
         finally:
             probe.destroy_node()
             node.destroy_node()
