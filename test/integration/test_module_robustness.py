@@ -25,7 +25,9 @@ class Harness:
     """A module node plus a probe that feeds it and records what it says."""
 
     def __init__(self, ctx, ex, overrides=()):
-        self.node = JointModuleNode("m1", context=ctx, parameter_overrides=list(overrides))
+        # a fixed threshold: on the default `auto` the status is WARN "commissioning" first
+        overrides = [Parameter("detector.threshold", value=0.05), *overrides]
+        self.node = JointModuleNode("m1", context=ctx, parameter_overrides=overrides)
         self.probe = Node("probe", context=ctx)
         self.ex = ex
         ex.add_node(self.node)
