@@ -38,6 +38,7 @@ rclpy).
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -59,7 +60,7 @@ from mrr_ftc_nodes.core.timebase import NS_PER_S
 from mrr_sim_bridge.mcap_recording import CHUNK_SIZE, MESSAGE_HEAD, McapWriter, frame_messages
 from mrr_sim_bridge.report import QDOT, Recorder
 from mrr_sim_bridge.runner import STATUS_PERIOD_S  # fault heartbeat, as the module nodes
-from mrr_sim_bridge.scenario import Scenario
+from mrr_sim_bridge.scenario import MODULE_CHANGES, Scenario
 
 CLOCK_PERIOD_S = 0.01     # /clock, the bridge's default clock_period
 TRUTH = "/mrr/truth"
@@ -105,7 +106,7 @@ def payload_series(scenario: Scenario, t: np.ndarray) -> np.ndarray:
 
 
 def _event_json(ev) -> str:
-    for kind in ("actuator_effectiveness", "payload_mass", "torque_sensor_offset"):
+    for kind in ("payload_mass", *MODULE_CHANGES):     # every event key of the scenario
         value = getattr(ev, kind)
         if value is not None:
             return json.dumps({"t": ev.t, "kind": kind, "module": ev.module, "value": value})
@@ -160,7 +161,10 @@ def write_mcap(path: Path, scenario: Scenario, rec: Recorder,
     t = rec.times
     key = np.rint(t * NS_PER_S).astype(np.int64)
     sec, nanosec = key // NS_PER_S, key % NS_PER_S
-    thresholds = {m.hardware.name: m.config.detector.threshold for m in scenario.modules}
+    # a module on `threshold: auto` has no fixed threshold to record: NaN, as in metrics
+    thresholds = {m.hardware.name: (math.nan if isinstance(m.config.detector.threshold, str)
+                                    else float(m.config.detector.threshold))
+                  for m in scenario.modules}
     with McapWriter(path) as w:
         dense: list[_DenseTopic] = []
         for name in rec.names:

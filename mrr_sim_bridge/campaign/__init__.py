@@ -110,8 +110,12 @@ class CampaignResult:
 def run_name(index: int, spec: dict) -> str:
     """File name of an evaluation run's recording."""
     case = spec["case"]
-    what = (f"{case['module']}_k{case['severity']:g}_at{case['onset']:.2f}s" if case
-            else spec["kind"])
+    if not case:
+        what = spec["kind"]
+    elif "severity" in case:
+        what = f"{case['module']}_k{case['severity']:g}_at{case['onset']:.2f}s"
+    else:                                                   # a sensor-fault case
+        what = f"{case['module']}_{case['kind']}_at{case['onset']:.2f}s"
     return (f"{index:04d}_{spec['setup']}_{spec['rate']:g}hz_{spec['controller']}_"
             f"{spec['kind']}_{what}.mcap")
 
@@ -249,7 +253,8 @@ def auto_specs(plan: list[dict], setup: str, rate: float, shift: float) -> list[
     each of this set-up's and rate's runs of our controller again, events ``shift`` later."""
     out = []
     for spec in plan:
-        if (spec["setup"], spec["rate"], spec["controller"]) != (setup, rate, "ours"):
+        if (spec["setup"], spec["rate"], spec["controller"]) != (setup, rate, "ours") \
+                or spec["kind"] == "sensor":        # the sensor rows: calibrated only
             continue
         raw = with_auto(spec["raw"], shift)
         case = None if spec["case"] is None else {**spec["case"],

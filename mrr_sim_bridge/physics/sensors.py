@@ -52,7 +52,7 @@ class SensorFault(NamedTuple):
 
 SENSOR_FAULTS: dict[str, SensorFault] = {
     "torque_sensor_gain": SensorFault("new gain eta of the module's torque sensor, eq. (8): "
-                                      "it reads tau_J/eta [-]", float, 0.0, 100.0, True),
+                                      "it reads tau_J/eta [-]", float, 0.0, 1e4, True),
     "torque_sensor_offset": SensorFault("new offset mu of the module's torque sensor, eq. (8) "
                                         "[N m]", float, -1e4, 1e4),
     "torque_sensor_stuck": SensorFault("true: the torque sensor holds its last output; false: "

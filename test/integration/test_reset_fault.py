@@ -30,7 +30,7 @@ def test_reset_fault_refused_while_the_residual_is_high_then_accepted_and_logged
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     log = open(tmp_path / "m1.log", "w")
     proc = subprocess.Popen([str(MRR), "module", "m1", "--ros-args",
-                             "-p", "detector.arm_delay:=0.0"],
+                             "-p", "detector.arm_delay:=0.0", "-p", "detector.threshold:=0.01"],
                             cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT)
     folder = tmp_path / "results/modules/m1"          # the documented default
     try:
@@ -65,20 +65,21 @@ def test_reset_fault_refused_while_the_residual_is_high_then_accepted_and_logged
             assert "still above the threshold 0.01 rad/s" in refused.message
             assert faults[-1].data is True
 
-            sample(2, 0.0)                 # residual back below the threshold
+            for k in range(2, 22):         # at rest: the residual decays below the threshold
+                sample(k, 0.0)
             faults.clear()
             out = subprocess.run([str(MRR), "reset", "m1"], env=env, capture_output=True,
                                  text=True, timeout=60)
             assert out.returncode == 0, out.stderr
-            assert out.stdout.startswith("m1: fault reset at t = 0.002 s")
+            assert out.stdout.startswith("m1: fault reset at t = 0.021 s")
             assert spin_until(ex, lambda: faults and faults[-1].data is False, timeout=10)
             probe.destroy_node()
         events = [json.loads(x) for x in (folder / "fault_events.jsonl").read_text()
                   .splitlines()]
         assert [(e["event"], e["t"]) for e in events] == [("fault_raised", 0.001),
-                                                          ("fault_reset", 0.002)]
+                                                          ("fault_reset", 0.021)]
         detector = json.loads((folder / "state.json").read_text())["detector"]
-        assert detector["fault"] is False and detector["resets"] == [0.002]
+        assert detector["fault"] is False and detector["resets"] == [0.021]
         assert detector["detections"] == [0.001]
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0

@@ -73,10 +73,12 @@ def test_commissioning_is_warn_until_the_window_of_motion_is_learned():
         st.WARN, "commissioning", "nan")
     assert s.message == "commissioning: 0.0 of 0.5 s of motion learned"
     k = 1
-    while c.detector.commissioning and k < 2000:     # 0.3 rad/s: every sample is motion
-        c.step(k * DT, 0.3 * k * DT, 0.3, 0.0)
+    while c.detector.commissioning and k < 2000:     # on the reference, a live sensor
+        q_d, qdot_d, _ = c.trajectory(k * DT)
+        c.step(k * DT, q_d, qdot_d, 1e-3 * (k % 7))
         k += 1
-    assert abs((k - 1) * DT - 0.5) <= DT       # armed after 0.5 s of motion, to one period
+    # armed after 0.5 s of motion (the reference's slow stretches near reversals do not count)
+    assert 0.5 - DT <= (k - 1) * DT < 1.0
     s = c.status()
     assert (s.level, s.values["state"]) == (st.OK, "ok")
     assert float(s.values["threshold"]) > 0.0
