@@ -22,9 +22,13 @@ them at all):
 * *torque-sensor step*: a one-sample jump :math:`J` of :math:`\tau_s` (against the previous
   increment) significant against the noise of ``d`` (below) and of :math:`\tau_s`, followed
   over ``step_window`` by a change of the torque balance :math:`\Delta d \approx -J/\gamma`
-  (ratio within ``sensor_ratio`` .. ``2 - sensor_ratio``): a gain or offset step. A real
+  (ratio within ``sensor_ratio`` .. ``2 - sensor_ratio``), the same in the first and the
+  second half of that window (within ``1 - sensor_ratio``): a gain or offset step. A real
   load step (a payload) moves :math:`\tau_s` and the acceleration together and leaves ``d``
-  unchanged; an actuator step moves ``d`` by :math:`1/\rho` times the sensor's jump.
+  unchanged; an actuator step moves ``d`` by :math:`1/\rho` times the sensor's jump. A
+  neighbour braking jolts the link torque faster than the drive's differenced velocity
+  follows, so ``d`` moves for a few samples and comes back: the halves disagree (without
+  that test, a braked neighbour at the Section V start was named a torque-sensor step).
 
 **The onset of a residual detection** (:meth:`FaultIsolator.classify`, at the rising edge of
 the detector of :mod:`~mrr_ftc_nodes.core.detector`). Write the motor equation (6), (8) with
@@ -160,11 +164,20 @@ class FaultIsolator:
         sig_d = math.sqrt(0.5 * self._var_d / ns)        # std of a mean of ns samples of d
         if abs(jump) < 8.0 * math.sqrt(self._var_j) or abs(jump) / gamma < 6.0 * sig_d:
             return ""
-        before = sum(x[1] for x in list(st)[1:k]) / (k - 1)
-        after = sum(x[1] for x in list(st)[k:]) / (len(st) - k)
+        pts = list(st)
+        before = sum(x[1] for x in pts[1:k]) / (k - 1)
+        after = sum(x[1] for x in pts[k:]) / (len(pts) - k)
         ratio = -(after - before) / (jump / gamma)
         lo = self.config.sensor_ratio
         if not lo <= ratio <= 2.0 - lo:
+            return ""
+        # A sensor step shifts d by a constant from the jump on; a real torque step through
+        # the coupling (a neighbour braking) shifts it only while the measured acceleration
+        # lags the load, so the two halves after the jump disagree.
+        h = (len(pts) - k) // 2
+        early = -(sum(x[1] for x in pts[k:k + h]) / h - before) / (jump / gamma)
+        late = -(sum(x[1] for x in pts[k + h:]) / (len(pts) - k - h) - before) / (jump / gamma)
+        if abs(early - late) > 1.0 - lo:
             return ""
         return (f"torque sensor stepped by {jump:.3g} N m, torque balance by "
                 f"{after - before:.3g} N m (motor side), ratio {ratio:.2f}")

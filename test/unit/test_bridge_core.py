@@ -606,17 +606,21 @@ def braked_interval_flags(max_gap: float, victim: str = "m3", at: float = 1.0,
         answer(core, step, cores)
         core.finish_step()
     assert core.counters[victim].accepted < core.n_steps - 250      # it really was cut off
-    return {name: list(c.detector.detections) for name, c in cores.items()}
+    # every flag: the residual detector's and the sensor signatures' (isolation)
+    return {name: sorted(set(c.detector.detections) | {t for t, _ in c.isolation.detections})
+            for name, c in cores.items()}
 
 
-@pytest.mark.parametrize("victim", ["m1", "m3"])
-def test_braking_a_moving_joint_raises_no_fault_in_its_neighbours(victim):
+@pytest.mark.parametrize(("victim", "at"), [("m1", 1.0), ("m3", 1.0), ("m3", 0.2),
+                                           ("m3", 0.247)])
+def test_braking_a_moving_joint_raises_no_fault_in_its_neighbours(victim, at):
     """The shipped Section V modules have friction brakes (actuator.brake_torque): a lost
-    module's joint decelerates at a bounded torque, and the neighbours' detectors stay
-    quiet. With ideal locks (brake_torque 0) the one-step stop flags both neighbours."""
-    flags = braked_interval_flags(0.1, victim, at=1.0, s=scen(1.8, events=[]))
+    module's joint decelerates at a bounded torque, and the neighbours' detectors and sensor
+    signatures stay quiet (a brake at 0.2 or 0.247 s was once read as a torque-sensor step
+    of both neighbours). With ideal locks (brake_torque 0) the one-step stop flags both."""
+    flags = braked_interval_flags(0.1, victim, at=at, s=scen(at + 0.8, events=[]))
     assert all(flags[n] == [] for n in flags), flags
-    if victim == "m3":
+    if victim == "m3" and at == 1.0:
         raw = scenario.load_raw(SCENARIO)
         raw.update(duration=1.8, events=[])
         for m in raw["modules"]:
