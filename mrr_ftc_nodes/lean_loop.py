@@ -30,7 +30,9 @@ in ``slack`` (the node's predicate: a module has answered its samples, the realt
 has all commands and its next samples ready), where the next deadline is furthest away.
 Only when it is overdue by one more period (no per-step traffic, or never in slack) does
 the wait time out for it. A stalled housekeeping delays only those entities; the per-step
-path never waits for them.
+path never waits for them. Before each housekeeping the per-step messages that arrived
+meanwhile are taken: a housekeeping judges time-outs (the bridge's suspects), and after the
+process waited for the CPU it must see the answers that came in before it judges them.
 """
 from __future__ import annotations
 
@@ -108,6 +110,8 @@ class LeanLoop:
             while not stop() and context.ok():
                 now = time.monotonic()
                 if now >= due + period or (now >= due and slack()):
+                    if subs:
+                        self._take()      # what came meanwhile first (see the docstring)
                     self._serve_executor()
                     now = time.monotonic()
                     due = now + period

@@ -51,7 +51,8 @@ def run(name: str, build: Callable[[], Node], args: list[str] | None = None, *,
     try:
         params_files.check_sections(files, fqn())
         node = build()
-        for line in latency.apply(getattr(node, "latency", None) or latency.LatencyConfig()):
+        for line in latency.apply(getattr(node, "latency", None) or latency.LatencyConfig(),
+                                  main_thread=getattr(node, "latency_main_thread", True)):
             (node.get_logger().warn if "refused" in line else node.get_logger().info)(line)
         executor = SingleThreadedExecutor()
         executor.add_node(node)

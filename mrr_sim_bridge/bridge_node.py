@@ -36,7 +36,6 @@ at the next step. Health: one status on ``/diagnostics`` (through
 """
 from __future__ import annotations
 
-import dataclasses
 import datetime
 import sys
 import time
@@ -114,12 +113,12 @@ class BridgeNode(Node):
                                    record=record, detach_grace=cfg.detach_grace)
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
-        # SCHED_FIFO only where it buys a deadline: a lockstep run is CPU-bound by design
-        # (it steps as fast as the modules answer), and at FIFO it would take the machine
-        # from every ordinary process, a CLI command's start-up included. Its modules keep
-        # their priority: they block between steps.
-        self.latency = (cfg.latency if cfg.mode == "realtime"
-                        else dataclasses.replace(cfg.latency, rt_priority=0))
+        # The stepping thread at SCHED_FIFO only where it buys a deadline: a lockstep run is
+        # CPU-bound by design (it steps as fast as the modules answer), and at FIFO it would
+        # take the machine from every ordinary process, a CLI command's start-up included.
+        # Its DDS threads block, so they keep the priority (see core/latency.py).
+        self.latency = cfg.latency
+        self.latency_main_thread = cfg.mode == "realtime"
         self.wait_for = cfg.wait_for_modules
         self.start_timeout = cfg.start_timeout
         self.realtime_factor = cfg.realtime_factor

@@ -2,9 +2,12 @@
 
 Both nodes declare :class:`LatencyConfig` as their ``latency.*`` parameters and their
 ``main()`` applies it once the node is built (:func:`apply`), before the loop runs; a node
-built in-process (tests, composition) changes nothing of its host process. The bridge
-applies ``rt_priority`` in realtime mode only (a lockstep run is CPU-bound and would starve
-the machine at FIFO).
+built in-process (tests, composition) changes nothing of its host process. The lockstep
+bridge applies ``rt_priority`` to every thread but its main one (``main_thread=False``):
+its stepping loop is CPU-bound and would starve the machine at FIFO, while its DDS threads
+block, and at FIFO they take in the modules' commands and liveliness assertions on time
+even when the loop waits for the CPU (a starved bridge had judged healthy modules' leases
+run out).
 
 * ``rt_priority`` > 0 (default 50, as ros2_control's control node uses): ``SCHED_FIFO`` at
   that priority for every thread of the process, the DDS transport's receive threads
@@ -47,17 +50,20 @@ class LatencyConfig:
         "[allocations]", ge=0, le=10_000_000, read_only=True)
 
 
-def set_fifo(priority: int) -> int:
-    """SCHED_FIFO at ``priority`` for every thread of this process now; the number of
-    threads set. With ``SCHED_RESET_ON_FORK`` neither child processes nor threads started
-    later inherit it (a process started from here, e.g. a CLI command's Python start-up,
-    must not run at the nodes' priority): call it once the node and its DDS threads exist."""
+def set_fifo(priority: int, *, main_thread: bool = True) -> int:
+    """SCHED_FIFO at ``priority`` for every thread of this process now (but the main one
+    unless ``main_thread``); the number of threads set. With ``SCHED_RESET_ON_FORK``
+    neither child processes nor threads started later inherit it (a process started from
+    here, e.g. a CLI command's Python start-up, must not run at the nodes' priority): call
+    it once the node and its DDS threads exist."""
     param = os.sched_param(priority)
     policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
     try:
         tids = [int(t) for t in os.listdir("/proc/self/task")]
     except OSError:
         tids = [0]
+    if not main_thread:
+        tids = [t for t in tids if t not in (0, os.getpid())]
     for tid in tids:
         try:
             os.sched_setscheduler(tid, policy, param)
@@ -66,14 +72,15 @@ def set_fifo(priority: int) -> int:
     return len(tids)
 
 
-def apply(config: LatencyConfig) -> list[str]:
-    """Apply ``config`` to this process; one line per setting that was asked for."""
+def apply(config: LatencyConfig, *, main_thread: bool = True) -> list[str]:
+    """Apply ``config`` to this process (``rt_priority`` to the main thread too unless
+    ``main_thread`` is false); one line per setting that was asked for."""
     out = []
     if config.rt_priority > 0:
         try:
-            threads = set_fifo(config.rt_priority)
+            threads = set_fifo(config.rt_priority, main_thread=main_thread)
             out.append(f"latency.rt_priority: SCHED_FIFO at priority {config.rt_priority} "
-                       f"({threads} threads)")
+                       f"({threads} threads{'' if main_thread else ', not the main one'})")
         except (PermissionError, OSError, AttributeError) as exc:
             out.append(f"latency.rt_priority: SCHED_FIFO refused by the system ({exc}); "
                        "running with the normal policy")

@@ -203,8 +203,10 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
 
     rclpy.init()
     monitor = DemoMonitor(scen.names)
-    # scheduled like the nodes it records, once its DDS threads exist (they do not inherit)
-    for line in latency.apply(LatencyConfig()):
+    # its DDS threads scheduled like the nodes it records, once they exist (they do not
+    # inherit); its loop, CPU-bound at 1 kHz, at the normal policy like the lockstep
+    # bridge's, which would otherwise wait for it
+    for line in latency.apply(LatencyConfig(), main_thread=False):
         print(line)
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)

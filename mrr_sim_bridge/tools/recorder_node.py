@@ -8,9 +8,10 @@ so a latched ``fault`` flag written before the recorder started is recorded too)
 history (``RECORD_DEPTH``). The subscriptions are served by a
 :class:`~mrr_ftc_nodes.lean_loop.LeanLoop`, rebuilt when a topic is added. Log time is the
 wall-clock receive time (as rosbag2), publish time the same; the messages' own header stamps
-carry the simulated time. The process is scheduled as the nodes are (SCHED_FIFO where
-permitted, :mod:`mrr_ftc_nodes.core.latency`): a recorder starved by FIFO nodes falls behind
-and loses what their writers' histories no longer hold.
+carry the simulated time. Its DDS threads are scheduled as the nodes are (SCHED_FIFO where
+permitted, :mod:`mrr_ftc_nodes.core.latency`), so that messages are taken into its history
+on time; its loop, which is CPU-bound at 1 kHz, is not (as the lockstep bridge's is not): a
+loop that falls behind by more than the history loses the oldest messages.
 
 Ending: SIGINT (Ctrl-C) or SIGTERM, or ``--duration`` seconds: the open chunk, the summary
 and the footer are written and the file is complete. SIGKILL: the file ends after the last
@@ -105,11 +106,14 @@ class RecorderNode(Node):
 def record(out: Path, duration: float | None = None, out_stream=sys.stdout) -> dict[str, int]:
     """Record until SIGINT/SIGTERM (or ``duration`` s wall); returns messages per topic."""
     configure_dds()
-    for line in latency.apply(LatencyConfig()):     # scheduled like the nodes it records
-        print(line, file=out_stream)
     rclpy.init()
     writer = McapWriter(out)
     node = RecorderNode(writer)
+    # its DDS threads (once they exist) at the nodes' priority, so that what the nodes send
+    # is received into the deep history; its loop is CPU-bound and stays at the normal
+    # policy, or a lockstep bridge (whose loop is normal too) would wait for it
+    for line in latency.apply(LatencyConfig(), main_thread=False):
+        print(line, file=out_stream)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     end = None if duration is None else time.monotonic() + duration

@@ -152,7 +152,8 @@ def parameters_and_faults(ros):
     assert ros.spin_until(lambda: bridge.core.payload_mass == 2.0, timeout=5.0)
     assert bridge.core.plant.payload_mass == 2.0
     assert not bridge.set_parameters([Parameter("mode", value="realtime")])[0].successful
-    assert bridge.latency.rt_priority == 0        # lockstep is CPU-bound: no FIFO for it
+    # lockstep is CPU-bound: FIFO for its DDS threads only, not the stepping thread
+    assert bridge.latency.rt_priority > 0 and bridge.latency_main_thread is False
     statuses = []
     listener = ros.add(rclpy.create_node("diag_listener", context=ros.context))
     listener.create_subscription(DiagnosticArray, "/diagnostics",
@@ -176,6 +177,7 @@ def realtime_rate(ros):
                                        realtime_factor=0.1)
     # the realtime bridge asks for the nodes' FIFO priority (applied by its main())
     assert bridge.latency.rt_priority == LatencyConfig().rt_priority > 0
+    assert bridge.latency_main_thread is True
     assert ros.spin_until(lambda: bridge.done, timeout=15.0), bridge.core.summary()
     s = bridge.summary
     assert s["steps"] == 201

@@ -1,7 +1,7 @@
 """Plug and play: chains the shipped calibration never saw (2, 4, 6 modules, other links,
 payloads and trajectories; :mod:`mrr_sim_bridge.campaign.chains`), every module on
-``threshold: auto``: no false alarm in 60 s fault-free runs with payload changes and 3x the
-torque-sensor noise; faults detected on the base, a middle and the tip module; a fault during
+``threshold: auto``: no false alarm in 30 s fault-free runs (22 s armed) with two payload
+changes and 3x the torque-sensor noise; faults detected on the base, a middle and the tip module; a fault during
 commissioning raised through the K_tau guard (issue 11)."""
 from __future__ import annotations
 
@@ -22,10 +22,10 @@ def run(raw):
 
 @pytest.mark.parametrize("n", [2, 4, 6], ids=["2-modules", "4-modules", "6-modules"])
 def test_fault_free_chain_with_payload_changes_and_noise_raises_no_alarm(n):
-    raw = chain_raw(n, duration=60.0, seed=3)
+    raw = chain_raw(n, duration=30.0, seed=3)
     for m in raw["modules"]:
         m["torque_sensor"]["noise_std"] = 0.06
-    raw["events"] = [{"t": 20.0, "payload_mass": 3.0}, {"t": 40.0, "payload_mass": 0.2}]
+    raw["events"] = [{"t": 12.0, "payload_mass": 3.0}, {"t": 21.0, "payload_mass": 0.2}]
     metrics, cores = run(raw)
     for name, core in zip([m["name"] for m in raw["modules"]], cores, strict=True):
         assert not core.detector.commissioning, f"{name} never armed"

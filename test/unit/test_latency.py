@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from mrr_ftc_nodes.core.latency import LatencyConfig, apply
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -44,3 +46,20 @@ def test_rt_priority_is_applied_or_its_refusal_reported():
         assert out[2] == str(os.SCHED_OTHER)          # a child process starts normal
     else:
         assert "SCHED_FIFO refused by the system" in out[0]
+
+
+def test_rt_priority_can_leave_the_main_thread_alone():
+    code = ("import os; from mrr_ftc_nodes.core.latency import LatencyConfig, apply; "
+            "import threading, time; threading.Thread(target=time.sleep, args=(2,)).start(); "
+            "print(apply(LatencyConfig(rt_priority=5, gc_freeze=False), main_thread=False)[0]); "
+            "policy = lambda t: os.sched_getscheduler(int(t)) & ~os.SCHED_RESET_ON_FORK; "
+            "others = [t for t in os.listdir('/proc/self/task') if int(t) != os.getpid()]; "
+            "print(policy(os.getpid()) == os.SCHED_OTHER, "
+            "all(policy(t) == os.SCHED_FIFO for t in others))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, check=True).stdout.splitlines()
+    if "refused" in out[0]:
+        pytest.skip("SCHED_FIFO refused here")
+    assert out[0] == ("latency.rt_priority: SCHED_FIFO at priority 5 "
+                      "(1 threads, not the main one)")
+    assert out[1] == "True True"
