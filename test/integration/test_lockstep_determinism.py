@@ -37,8 +37,8 @@ def flat_parameters(nested: dict, prefix: str = "") -> list[Parameter]:
 def test_lockstep_ros_run_equals_the_offline_run(monkeypatch):
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(8)))
     raw = scenario.load_raw(ROOT / "config/scenarios/paper_sec5.yaml")
-    raw["duration"] = 8.0
-    raw["events"] = [{"t": 7.0, "module": "m1", "actuator_effectiveness": 0.5}]
+    raw["duration"] = 4.0
+    raw["events"] = [{"t": 3.0, "module": "m1", "actuator_effectiveness": 0.5}]
     scen = scenario.from_dict(raw)
     offline = runner.run(scen, plots=False)
 

@@ -1,8 +1,8 @@
 """Plug and play: chains the shipped calibration never saw (2, 4, 6 modules, other links,
 payloads and trajectories; :mod:`mrr_sim_bridge.campaign.chains`), every module on
 ``threshold: auto``: no false alarm in 30 s fault-free runs (22 s armed) with two payload
-changes and 3x the torque-sensor noise; faults detected on the base, a middle and the tip module; a fault during
-commissioning raised through the K_tau guard (issue 11)."""
+changes and 3x the torque-sensor noise; faults detected on the base, a middle and the tip
+module; a fault during commissioning raised through the K_tau guard (issue 11)."""
 from __future__ import annotations
 
 import math
