@@ -143,6 +143,10 @@ class LeanLoop:
             self.group.served_by_executor = True
             sigint.destroy()
 
+    def drain(self) -> None:
+        """Take every per-step message waiting now (after :meth:`run` returned)."""
+        self._take()
+
     def _take(self) -> None:
         """Drain every subscription, not only those the wait saw ready: a step's messages
         arrive in a burst, and those that came meanwhile are taken without another wait."""

@@ -15,12 +15,22 @@ written as ``metrics.json``, ``timeseries.csv`` and plots into the output folder
 (unless ``mcap`` is off) every message of the run as ``run.mcap``, recorded by an ``mrr
 record`` process (:mod:`mrr_sim_bridge.tools.recorder_node`) started before the modules.
 
+With the recording, the modules' per-step records (their ``residual`` streams) are read back
+from ``run.mcap`` after the run instead of being received a second time live: a second live
+reader of every stream cost about as much CPU as a module, on a lockstep run that is
+CPU-bound. The bridge then exits when the last step is answered (that exit ends the run), the
+modules are stopped, then the recorder, which takes what its readers hold before it closes
+the file; a raised flag is printed with the time from the fault-event log (the module appends
+the event before it publishes the flag). Without the recording (``--no-mcap``) the monitor
+subscribes to the streams itself.
+
 Every process runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the caller's
 ``ROS_DOMAIN_ID`` (a fresh one is chosen if none is set); the demo ends only the processes it
 started, by PID.
 """
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -43,7 +53,7 @@ from mrr_ftc_nodes.lean_loop import LeanGroup, LeanLoop
 from mrr_sim_bridge import report, runner
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.tools.ros_graph import message_to_yaml
-from mrr_sim_bridge.tools.step_recorder import StepRecorder
+from mrr_sim_bridge.tools.step_recorder import StepRecorder, from_mcap
 
 
 @dataclass
@@ -58,7 +68,7 @@ class DemoPlan:
     kill_at: float = 25.0
     restart_at: float = 30.0
     policy: str = "brake"
-    timeout_s: float = 600.0          # wall clock; the run itself takes about 1.5 min here
+    timeout_s: float = 600.0          # wall clock, for the whole run
     mcap: bool = True                 # record every topic into <out>/run.mcap (mrr record)
 
 
@@ -115,15 +125,19 @@ def bridge_command(scenario: Path, policy: str, mode: str = "lockstep",
 
 
 class DemoMonitor(Node):
-    """Watches /clock, prints fault flags as they change, records the residual streams."""
+    """Watches /clock, prints fault flags as they change; records the residual streams
+    unless ``live_steps`` is off (they are then read back from the MCAP recording, and the
+    time of a raised flag from the modules' fault-event log ``event_log``)."""
 
-    def __init__(self, modules, out=sys.stdout):
+    def __init__(self, modules, out=sys.stdout, *, live_steps: bool = True,
+                 event_log: Path | None = None):
         super().__init__("mrr_demo")
         self.sim_time = 0.0
         self.out = out
         self.lines: list[str] = []
+        self.event_log = event_log
         self.lean_group = LeanGroup()        # the residual streams, every step of every module
-        self.recorder = StepRecorder(self, modules, self.lean_group)
+        self.recorder = StepRecorder(self, modules, self.lean_group) if live_steps else None
         self.create_subscription(Clock, "/clock", self._on_clock, 10)
         self._flags: dict[str, bool] = {}
         for name in modules:
@@ -139,14 +153,29 @@ class DemoMonitor(Node):
             return                      # heartbeat of an unchanged flag
         self._flags[module] = msg.data
         # the step the module's record first showed the flag (/clock runs 10 ms apart)
-        t = self.recorder.fault_since.get(module, self.sim_time) if msg.data else self.sim_time
+        t = self._raised_at(module) if msg.data else self.sim_time
         line = (f"[sim t = {t:7.3f} s] {protocol.topic(module, protocol.FAULT)}\n"
                 f"{message_to_yaml(msg)}---")
         self.lines.append(line)
         print(line, file=self.out, flush=True)
 
+    def _raised_at(self, module: str) -> float:
+        if self.recorder is not None:
+            return self.recorder.fault_since.get(module, self.sim_time)
+        # the module appends the event before it publishes the flag
+        raised = [e["t"] for e in read_events(self.event_log)
+                  if e.get("module") == module and e.get("event") == "fault_raised"]
+        return raised[-1] if raised else self.sim_time
+
     def say(self, text: str) -> None:
         print(f"[sim t = {self.sim_time:7.3f} s] {text}", file=self.out, flush=True)
+
+
+def read_events(path: Path | None) -> list[dict]:
+    """The JSON lines of a fault-event log (none if there is no file)."""
+    if path is None or not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -202,7 +231,10 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
         return procs[name]
 
     rclpy.init()
-    monitor = DemoMonitor(scen.names)
+    # With the MCAP recording the per-step records are read back from it after the run: a
+    # second live reader of every residual stream costs as much CPU as a module
+    monitor = DemoMonitor(scen.names, live_steps=not plan.mcap,
+                          event_log=state_dir / EVENT_LOG)
     # its DDS threads scheduled like the nodes it records, once they exist (they do not
     # inherit); its loop, CPU-bound at 1 kHz, at the normal policy like the lockstep
     # bridge's, which would otherwise wait for it
@@ -222,15 +254,17 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
             start("recorder", recorder_command(out_dir / "run.mcap"))
         for name in scen.names:
             start(name, module_command(name, params_file, state_dir))
-        readers = 2 if plan.mcap else 1             # the monitor, and the recorder
-        while not monitor.recorder.matched() or any(   # record from the first step on
-                monitor.count_subscribers(protocol.topic(n, protocol.RESIDUAL)) < readers
-                for n in scen.names):
+        while (monitor.recorder is not None and not monitor.recorder.matched()) or any(
+                monitor.count_subscribers(protocol.topic(n, protocol.RESIDUAL)) < 1
+                for n in scen.names):       # the monitor or the recorder: from the first step
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() - wall0 > 60.0:
                 raise TimeoutError("the module processes did not come up within 60 s; see "
                                    f"{logs}")
-        start("sim_bridge", bridge_command(scen_file, plan.policy, plan.mode))
+        # recorded: the bridge exits once the last step is answered, and the end of the run
+        # is that exit (the modules' last records are out by then)
+        start("sim_bridge", bridge_command(scen_file, plan.policy, plan.mode,
+                                           **({"exit_on_done": True} if plan.mcap else {})))
         end = scen.duration - scen.control_period
 
         def finished() -> bool:
@@ -249,15 +283,22 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
                 monitor.say(f"{plan.kill_module} started again (pid "
                             f"{procs[plan.kill_module].pid})")
             if procs["sim_bridge"].poll() is not None:
+                if plan.mcap and procs["sim_bridge"].returncode == 0:
+                    return True
                 raise RuntimeError(f"sim_bridge exited with {procs['sim_bridge'].returncode}; "
                                    f"see {logs / 'sim_bridge.log'}")
             if time.monotonic() - wall0 > plan.timeout_s:
                 raise TimeoutError(f"demo did not finish within {plan.timeout_s:g} s wall")
-            return monitor.recorder.last_time() >= end - 1e-9
+            return monitor.recorder is not None and monitor.recorder.last_time() >= end - 1e-9
 
         lean.run(stop=finished)
         wall = time.monotonic() - wall0
-        rec = monitor.recorder.to_recorder(scen)
+        steps = monitor.recorder
+        if plan.mcap:      # the modules first, then the recorder (it takes what it holds)
+            for name in (*scen.names, "recorder"):
+                _stop(procs[name])
+            steps = from_mcap(out_dir / "run.mcap", scen.names)
+        rec = steps.to_recorder(scen)
         thresholds, onsets = runner.thresholds_of(scen), runner.onsets_of(scen)
         result.metrics = report.compute_metrics(
             rec, onsets=onsets, thresholds=thresholds, duration=scen.duration,
@@ -266,7 +307,7 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
             extra={"scenario": scen.name, "mode": f"ros_{plan.mode}_processes",
                    "killed": {"module": plan.kill_module, "at_s": plan.kill_at,
                               "restarted_at_s": plan.restart_at, "policy": plan.policy},
-                   "samples_per_module": monitor.recorder.counts})
+                   "samples_per_module": steps.counts})
         result.paths = report.write_outputs(rec, result.metrics, out_dir, thresholds=thresholds,
                                             onsets=onsets, title=f"{scen.name} (ROS demo)",
                                             csv_every=5)

@@ -13,8 +13,9 @@ permitted, :mod:`mrr_ftc_nodes.core.latency`), so that messages are taken into i
 on time; its loop, which is CPU-bound at 1 kHz, is not (as the lockstep bridge's is not): a
 loop that falls behind by more than the history loses the oldest messages.
 
-Ending: SIGINT (Ctrl-C) or SIGTERM, or ``--duration`` seconds: the open chunk, the summary
-and the footer are written and the file is complete. SIGKILL: the file ends after the last
+Ending: SIGINT (Ctrl-C) or SIGTERM, or ``--duration`` seconds: the messages already
+received are taken, the open chunk, the summary and the footer are written and the file is
+complete. SIGKILL: the file ends after the last
 chunk written; chunks are closed every ``FLUSH_PERIOD_S`` (1 s) or at ``CHUNK_SIZE`` bytes
 (1 MiB), whichever comes first, so at most that much is lost. Such a file has no summary;
 ``mcap``'s record-by-record reader (``mcap.stream_reader.StreamReader``) reads it up to the
@@ -35,6 +36,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from mrr_ftc_nodes import protocol
 from mrr_ftc_nodes.core import latency
@@ -106,7 +108,13 @@ class RecorderNode(Node):
 def record(out: Path, duration: float | None = None, out_stream=sys.stdout) -> dict[str, int]:
     """Record until SIGINT/SIGTERM (or ``duration`` s wall); returns messages per topic."""
     configure_dds()
-    rclpy.init()
+    # SIGINT and SIGTERM end the loop through a flag, not by shutting the context down, so
+    # that what the reader histories still hold is taken into the file before it is closed
+    # (a run stopped right after its last step is then recorded to the end)
+    stopping = []
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stopping.append(True))
     writer = McapWriter(out)
     node = RecorderNode(writer)
     # its DDS threads (once they exist) at the nodes' priority, so that what the nodes send
@@ -121,10 +129,14 @@ def record(out: Path, duration: float | None = None, out_stream=sys.stdout) -> d
           file=out_stream, flush=True)
     try:
         node.discover()
-        while rclpy.ok() and (end is None or time.monotonic() < end):
+        loop = None
+        while rclpy.ok() and not stopping and (end is None or time.monotonic() < end):
             node.changed = False
-            LeanLoop(node, node.lean_group, executor).run(
-                stop=lambda: node.changed or (end is not None and time.monotonic() >= end))
+            loop = LeanLoop(node, node.lean_group, executor)
+            loop.run(stop=lambda: node.changed or bool(stopping)
+                     or (end is not None and time.monotonic() >= end))
+        if loop is not None and rclpy.ok():
+            loop.drain()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from pathlib import Path
 
+from mcap.reader import make_reader
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -22,19 +24,20 @@ from mrr_sim_bridge.scenario import Scenario
 
 
 class StepRecorder:
-    """Collects every module's residual stream on ``node``."""
+    """Collects every module's residual stream on ``node`` (live), or from the CDR bytes
+    given to :meth:`add` (``node`` None: e.g. read back from a recording, :func:`from_mcap`)."""
 
-    def __init__(self, node: Node, modules: Sequence[str], callback_group=None):
+    def __init__(self, node: Node | None, modules: Sequence[str], callback_group=None):
         self.modules = tuple(modules)
         self.rows: dict[int, dict[str, tuple]] = {}
         self.counts = dict.fromkeys(self.modules, 0)
-        layout = {name: cdr.JointStateDecoder(name, protocol.RESIDUAL_FIELDS,
-                                              len(protocol.RESIDUAL_FIELDS))
-                  for name in self.modules}
+        self._layout = {name: cdr.JointStateDecoder(name, protocol.RESIDUAL_FIELDS,
+                                                    len(protocol.RESIDUAL_FIELDS))
+                        for name in self.modules}
         self.malformed = 0
-        self._subs = [node.create_subscription(
+        self._subs = [] if node is None else [node.create_subscription(
             JointState, protocol.topic(name, protocol.RESIDUAL),
-            lambda data, n=name: self._on_residual(n, layout[n], data), protocol.RECORD_QOS,
+            lambda data, n=name: self.add(n, data), protocol.RECORD_QOS,
             raw=True, callback_group=callback_group)   # decoded here: cheaper than a message
             for name in self.modules]
         self.fault_since: dict[str, float] = {}     # first recorded step with the flag up
@@ -43,9 +46,10 @@ class StepRecorder:
         """Every module's residual stream has a matched publisher (start stepping after)."""
         return all(sub.get_publisher_count() > 0 for sub in self._subs)
 
-    def _on_residual(self, module: str, layout: cdr.JointStateDecoder, data: bytes) -> None:
+    def add(self, module: str, data: bytes) -> None:
+        """One ``residual`` message of ``module`` (its CDR bytes)."""
         try:
-            msg = layout.decode(data)
+            msg = self._layout[module].decode(data)
         except cdr.CdrError:
             self.malformed += 1
             return
@@ -81,3 +85,13 @@ class StepRecorder:
                 values[name] = sample[:6] + (k_true[name],) + sample[7:]
             rec.add(t, values)
         return rec
+
+
+def from_mcap(path: Path | str, modules: Sequence[str]) -> StepRecorder:
+    """The modules' residual streams as recorded in the MCAP file ``path`` (``mrr record``)."""
+    rec = StepRecorder(None, modules)
+    topics = {protocol.topic(name, protocol.RESIDUAL): name for name in modules}
+    with open(path, "rb") as fh:
+        for _, channel, message in make_reader(fh).iter_messages(topics=list(topics)):
+            rec.add(topics[channel.topic], message.data)
+    return rec
