@@ -223,8 +223,18 @@ class JointModuleNode(Node):
     def _step(self, enc: cdr.JointStateData, torque: cdr.WrenchStampedData) -> None:
         sec, nanosec = enc.sec, enc.nanosec
         t = ns_to_time(sec * NS_PER_S + nanosec)     # as protocol.from_stamp reads it
-        self._last_sample_wall = time.monotonic()
+        now, last_wall, last_t = time.monotonic(), self._last_sample_wall, self.core.last_time
+        self._last_sample_wall = now
         self._stale_timer.reset()
+        if (last_wall is not None and last_t is not None and not self.core.stale
+                and now - last_wall > protocol.LIVELINESS_LEASE_S
+                and t - last_t > 1.5 * self.core.control_period):
+            # Steps missed after a silence longer than the liveliness lease: the bridge has
+            # noticed this module lost and held its joint (braked) meanwhile, whatever the
+            # simulated length of the gap (a slow lockstep run covers little of it, less
+            # than input.max_gap): a hand-over, not one long control period.
+            self.core.resync()
+            self.core.gaps += 1
         if self.core.stale:
             t_new = t
             if self.core.last_time is not None and t_new <= self.core.last_time:

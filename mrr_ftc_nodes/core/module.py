@@ -179,7 +179,7 @@ class JointModuleCore:
     # --- status: what the node reports ------------------------------------------------
     samples = 0          # samples offered (step and reject), per instance once counted
     rejected = 0         # of which refused
-    gaps = 0             # hand-overs after a gap longer than input.max_gap
+    gaps = 0             # hand-overs: a gap past input.max_gap, or a silence past the lease
     stale = False        # no measurement for input.timeout (mark_stale), until the next one
     _reason = ""         # why the last sample was refused, '' when it was accepted
 

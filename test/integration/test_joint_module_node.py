@@ -1,4 +1,5 @@
 """The joint_module node in-process: its interface, its parameters, one closed step."""
+import time
 from pathlib import Path
 
 import pytest
@@ -169,3 +170,44 @@ def test_an_unstable_rate_is_refused_and_a_marginal_one_reported_warn():
 
 def rclpy_node(ctx):
     return Node("probe", context=ctx)
+
+
+def test_steps_missed_after_a_silence_past_the_lease_are_a_hand_over():
+    """The bridge brakes a module it noticed lost (liveliness lease): samples that come back
+    after a wall-clock silence longer than the lease with steps missed start a new time base,
+    even when the simulated gap is shorter than input.max_gap (a slow lockstep run); a
+    silence without missed steps (lockstep waiting for another module) or missed steps
+    without a silence (message loss) do not."""
+    with ros_context() as (ctx, ex):
+        node = JointModuleNode("m1", context=ctx)
+        probe = rclpy_node(ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        commands = []
+        probe.create_subscription(JointState, "/mrr/m1/command", commands.append,
+                                  protocol.COMMAND_QOS)
+        enc = probe.create_publisher(JointState, "/mrr/m1/encoder", protocol.STREAM_QOS)
+        tor = probe.create_publisher(WrenchStamped, "/mrr/m1/torque", protocol.STREAM_QOS)
+
+        def sample(t):
+            tor.publish(protocol.torque_msg("m1", t, 0.0))
+            enc.publish(protocol.encoder_msg("m1", t, 0.0, 0.0))
+            n = len(commands)
+            assert spin_until(ex, lambda: len(commands) > n)
+
+        try:
+            assert spin_until(ex, lambda: enc.get_subscription_count() == 1
+                              and tor.get_subscription_count() == 1)
+            assert node.core.gaps == 0
+            for t in (0.0, 0.001, 0.002, 0.005):   # two samples lost: no silence
+                sample(t)
+            assert node.core.gaps == 0
+            time.sleep(protocol.LIVELINESS_LEASE_S + 0.05)   # the silence is the stimulus
+            sample(0.006)                               # no step missed: no hand-over
+            assert node.core.gaps == 0
+            time.sleep(protocol.LIVELINESS_LEASE_S + 0.05)
+            sample(0.040)                    # 33 steps missed, 0.034 s < input.max_gap
+            assert node.core.gaps == 1
+        finally:
+            probe.destroy_node()
+            node.destroy_node()
