@@ -30,6 +30,9 @@ them at all):
   follows, so ``d`` moves for a few samples and comes back: the halves disagree (without
   that test, a braked neighbour at the Section V start was named a torque-sensor step).
 
+No signature is judged while the module's detector is not armed (its start and every
+hand-over, ``detector.arm_delay``): the same window the residual test waits.
+
 **The onset of a residual detection** (:meth:`FaultIsolator.classify`, at the rising edge of
 the detector of :mod:`~mrr_ftc_nodes.core.detector`). Write the motor equation (6), (8) with
 the nominal model as the torque-balance mismatch
@@ -102,9 +105,12 @@ class FaultIsolator:
         self._same_tau = self._same_enc = 0
 
     def observe(self, dt: float, q: float, qdot: float, tau_s: float, tau_applied: float,
-                qdot_d: float) -> str:
+                qdot_d: float, judge: bool = True) -> str:
         """One accepted sample (``tau_applied``: the command of the period that ended now);
-        returns the class of a sensor fault first seen now, '' otherwise."""
+        returns the class of a sensor fault first seen now, '' otherwise. With ``judge``
+        false (the module's detector not armed: its start or a hand-over) the sample only
+        extends the history: no signature spans such a window (a joint the bridge still held
+        braked sticks and slips, which the drive's differenced velocity does not follow)."""
         prev = self._prev
         self._prev = (q, qdot, tau_s)
         if prev is None or not self.config.enabled:
@@ -116,6 +122,10 @@ class FaultIsolator:
              - (n.coulomb + n.static * math.exp(-n.stribeck * qdot * qdot)) * s
              - (n.sensor_gain * tau_s + n.sensor_offset) / n.gear_ratio)
         self._hist.append((tau_s, d))
+        if not judge:
+            self._steps.clear()
+            self._same_tau = self._same_enc = 0
+            return ""
         if self.sensor_fault:
             return ""
         step = self._sensor_step(tau_s - tau0, d, qdot)

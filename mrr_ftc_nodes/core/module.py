@@ -94,7 +94,8 @@ class JointModuleCore:
         residual = self.observer.update(dt, qdot, tau_s, self._tau_applied)
         self._residual = residual
         q_d, qdot_d, qddot_d = self.trajectory(t)
-        sensor_now = self.isolation.observe(dt, q, qdot, tau_s, self._tau_applied, qdot_d)
+        sensor_now = self.isolation.observe(dt, q, qdot, tau_s, self._tau_applied, qdot_d,
+                                            judge=self.detector.armed)
         if first:
             self._start_blend(t, q - q_d, qdot - qdot_d)
         adapt = True

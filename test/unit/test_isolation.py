@@ -104,3 +104,18 @@ def test_snapshot_keeps_the_class_and_reset_ends_the_policy():
     ok, why = fresh.reset_fault()                                      # the rule can judge
     assert ok, why
     assert not fresh.fault and not fresh.encoder_off and fresh.fault_class == "encoder"
+
+
+def test_no_signature_is_judged_while_the_detector_is_not_armed():
+    """A position step the velocity does not explain is an encoder jump when judged, and
+    nothing while the module's detector is not armed (its start, a hand-over)."""
+    def run(judge_at_jump: bool) -> list[str]:
+        iso = runner.build_cores(sec5([], 0.1))[0].isolation
+        dt, v, q, found = 1e-3, 0.5, 0.0, []
+        for k in range(20):
+            q += v * dt + (0.01 if k == 10 else 0.0)       # a 10 mrad slip at sample 10
+            judge = judge_at_jump or k != 10
+            found.append(iso.observe(dt, q, v, 1.0 + 0.01 * k, 0.0, v, judge=judge))
+        return [c for c in found if c]
+    assert run(True) == ["encoder"]
+    assert run(False) == []
