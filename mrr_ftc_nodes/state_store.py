@@ -3,7 +3,8 @@
 * :func:`write_state` replaces the state file atomically (temporary file in the same folder,
   fsync, rename), so a module killed mid-write leaves the previous snapshot intact.
 * :class:`EventLog` appends one JSON object per line and flushes and fsyncs each line, so
-  the event of a detection survives a SIGKILL right after it.
+  the event of a detection survives a SIGKILL right after it; :func:`read_events` reads
+  such a log back.
 """
 from __future__ import annotations
 
@@ -55,3 +56,10 @@ class EventLog:
 
     def close(self) -> None:
         self._fh.close()
+
+
+def read_events(path: str | Path | None) -> list[dict]:
+    """The records of an event log written by :class:`EventLog` (none if there is no file)."""
+    if path is None or not Path(path).is_file():
+        return []
+    return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]

@@ -30,7 +30,6 @@ started, by PID.
 """
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -50,6 +49,7 @@ from mrr_ftc_nodes import protocol
 from mrr_ftc_nodes.core import latency
 from mrr_ftc_nodes.core.latency import LatencyConfig
 from mrr_ftc_nodes.lean_loop import LeanGroup, LeanLoop
+from mrr_ftc_nodes.state_store import read_events
 from mrr_sim_bridge import report, runner
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.tools.ros_graph import message_to_yaml
@@ -169,13 +169,6 @@ class DemoMonitor(Node):
 
     def say(self, text: str) -> None:
         print(f"[sim t = {self.sim_time:7.3f} s] {text}", file=self.out, flush=True)
-
-
-def read_events(path: Path | None) -> list[dict]:
-    """The JSON lines of a fault-event log (none if there is no file)."""
-    if path is None or not path.is_file():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 def _stop(proc: subprocess.Popen) -> None:

@@ -33,6 +33,7 @@ from pathlib import Path
 
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.share import DDS_PROFILE_VARIABLES
+from mrr_ftc_nodes.state_store import read_events
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.tools import netns
 from mrr_sim_bridge.tools.demo import bridge_command, module_command, write_inputs
@@ -239,11 +240,8 @@ class DeployRun:
         """Each module's fault events (raised/cleared), from the event log of its host."""
         out = {m: [] for m in self.deployment.modules}
         for host in self.deployment.hosts:
-            log = self.state / host.name / "fault_events.jsonl"
-            for line in (log.read_text().splitlines() if log.is_file() else []):
-                if line.strip():
-                    event = json.loads(line)
-                    out.setdefault(event["module"], []).append(event)
+            for event in read_events(self.state / host.name / "fault_events.jsonl"):
+                out.setdefault(event["module"], []).append(event)
         return out
 
 

@@ -27,6 +27,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mrr_ftc_nodes.state_store import read_events
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.scenario_files import apply_overrides, resolve_config
 from mrr_sim_bridge.tools.demo import (
@@ -173,8 +174,7 @@ def run_soak(plan: SoakPlan, folder: Path) -> SoakResult:
                 exit_codes[name] = proc.returncode
     summary = json.loads(summary_file.read_text()) if summary_file.exists() else {}
     event_log = state / "fault_events.jsonl"
-    events = ([json.loads(line) for line in event_log.read_text().splitlines() if line]
-              if event_log.exists() else [])
+    events = read_events(event_log)
     result = SoakResult(summary, rss, events, exit_codes, wall, plan)
     result.memory = {name: memory_figures(s, plan.warmup_fraction, plan.tail_fraction)
                      for name, s in rss.items()}

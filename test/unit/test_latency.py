@@ -30,17 +30,25 @@ def test_gc_settings_are_applied_and_reported():
         gc.set_threshold(*before)
 
 
+# a fresh process with a second thread, so that "every thread" means more than one
+_PRELUDE = ("import os; from mrr_ftc_nodes.core.latency import LatencyConfig, apply; "
+            "import threading, time; threading.Thread(target=time.sleep, args=(2,)).start(); ")
+
+
+def run_lines(code: str) -> list[str]:
+    """What ``_PRELUDE + code`` prints, line by line."""
+    return subprocess.run([sys.executable, "-c", _PRELUDE + code], cwd=ROOT,
+                          capture_output=True, text=True, check=True).stdout.splitlines()
+
+
 def test_rt_priority_is_applied_or_its_refusal_reported():
-    code = ("import os; from mrr_ftc_nodes.core.latency import LatencyConfig, apply; "
-            "import threading, time; threading.Thread(target=time.sleep, args=(2,)).start(); "
-            "print(apply(LatencyConfig(rt_priority=5, gc_freeze=False))[0]); "
-            "print(all(os.sched_getscheduler(int(t)) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO "
-            "for t in os.listdir('/proc/self/task'))); "
-            "import subprocess, sys; print(subprocess.run([sys.executable, '-c', "
-            "'import os; print(os.sched_getscheduler(0))'], capture_output=True, "
-            "text=True).stdout.strip())")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
-                         text=True, check=True).stdout.splitlines()
+    out = run_lines(
+        "print(apply(LatencyConfig(rt_priority=5, gc_freeze=False))[0]); "
+        "print(all(os.sched_getscheduler(int(t)) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO "
+        "for t in os.listdir('/proc/self/task'))); "
+        "import subprocess, sys; print(subprocess.run([sys.executable, '-c', "
+        "'import os; print(os.sched_getscheduler(0))'], capture_output=True, "
+        "text=True).stdout.strip())")
     if out[1] == "True":
         assert out[0] == "latency.rt_priority: SCHED_FIFO at priority 5 (2 threads)"
         assert out[2] == str(os.SCHED_OTHER)          # a child process starts normal
@@ -49,15 +57,12 @@ def test_rt_priority_is_applied_or_its_refusal_reported():
 
 
 def test_rt_priority_can_leave_the_main_thread_alone():
-    code = ("import os; from mrr_ftc_nodes.core.latency import LatencyConfig, apply; "
-            "import threading, time; threading.Thread(target=time.sleep, args=(2,)).start(); "
-            "print(apply(LatencyConfig(rt_priority=5, gc_freeze=False), main_thread=False)[0]); "
-            "policy = lambda t: os.sched_getscheduler(int(t)) & ~os.SCHED_RESET_ON_FORK; "
-            "others = [t for t in os.listdir('/proc/self/task') if int(t) != os.getpid()]; "
-            "print(policy(os.getpid()) == os.SCHED_OTHER, "
-            "all(policy(t) == os.SCHED_FIFO for t in others))")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
-                         text=True, check=True).stdout.splitlines()
+    out = run_lines(
+        "print(apply(LatencyConfig(rt_priority=5, gc_freeze=False), main_thread=False)[0]); "
+        "policy = lambda t: os.sched_getscheduler(int(t)) & ~os.SCHED_RESET_ON_FORK; "
+        "others = [t for t in os.listdir('/proc/self/task') if int(t) != os.getpid()]; "
+        "print(policy(os.getpid()) == os.SCHED_OTHER, "
+        "all(policy(t) == os.SCHED_FIFO for t in others))")
     if "refused" in out[0]:
         pytest.skip("SCHED_FIFO refused here")
     assert out[0] == ("latency.rt_priority: SCHED_FIFO at priority 5 "
