@@ -61,7 +61,7 @@ from mrr_ftc_nodes.core.schema import spec
 from mrr_ftc_nodes.core.timebase import NS_PER_S, ns_to_time
 from mrr_ftc_nodes.diagnostics import diagnostic_array
 from mrr_ftc_nodes.lean_loop import LeanGroup
-from mrr_ftc_nodes.state_store import EventLog, read_state, write_state
+from mrr_ftc_nodes.state_store import DurableWriter, read_state
 
 HEARTBEAT_PERIOD_S = 1.0
 RECORD_TOL_S = 1e-9      # a record due at t is published at the first step t_k >= t - this
@@ -97,11 +97,16 @@ class JointModuleNode(Node):
         node = self.setup.node
         self.latency = node.latency            # applied by main() (node_main)
         self._state_file = node.state_file
-        self._event_log = EventLog(node.event_log) if node.event_log else None
         self._resume()
+        self._durable = (DurableWriter(node.state_file or None, node.event_log or None)
+                         if node.state_file or node.event_log else None)
         self._pending: dict[int, list] = {}     # stamp key -> [encoder, torque] (decoded)
         self._last_sample_wall = None
         self._accepting = True            # the last sample was accepted (or none came yet)
+        # the flag: last value handed to the disk, last on disk (set by the writer thread),
+        # last published on `fault` (see _hand_over_flag)
+        self._fault_handed: bool | None = None
+        self._fault_on_disk: bool | None = None
         self._fault_published: bool | None = None
         self._record_t: float | None = None      # sim time of the last residual record
         self._encoder_layout = cdr.JointStateDecoder(module, [module], 1, 1)
@@ -134,9 +139,12 @@ class JointModuleNode(Node):
                                               clock=steady, callback_group=self.lean_group,
                                               autostart=False)
         if self._state_file:
-            self.create_timer(node.state_period, self._save_state, clock=steady)
+            self.create_timer(node.state_period, self._submit_state, clock=steady)
+        # the writer thread's "flag on disk": announced from the per-step loop
+        self._flag_on_disk = self.create_guard_condition(self._announce_flag_on_disk,
+                                                         callback_group=self.lean_group)
         self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)   # executor-served
-        self._publish_fault(force=True)
+        self._publish_fault()
         self.get_logger().info(f"module {module}: ready, threshold "
                                f"{self.core.detector.threshold:g} rad/s")
 
@@ -183,7 +191,7 @@ class JointModuleNode(Node):
         self.get_logger().info("parameters changed (" + ", ".join(p.name for p in changed)
                                + f"): core rebuilt, {kept}")
         self._log_warnings()
-        self._publish_fault(force=True)
+        self._publish_fault()
 
     def _log_warnings(self) -> None:
         for warning in self.setup.warnings:
@@ -262,13 +270,9 @@ class JointModuleNode(Node):
                                    f" |e| = {abs(out.residual):.4g} rad/s, threshold "
                                    f"{self.core.detector.threshold:g}: "
                                    f"{self.core.isolation.evidence}")
-        if self.core.fault != self._fault_published:
-            # on disk first, then announced: a kill right after the announcement keeps it
-            self._log_event("fault_raised" if self.core.fault else "fault_cleared", t,
-                            out.residual)
-            self._save_state()
-            self._publish_fault()
-            self._publish_diagnostics()
+        if self.core.fault != self._fault_handed:
+            self._hand_over_flag("fault_raised" if self.core.fault else "fault_cleared", t,
+                                 out.residual)
         elif changed_state:
             self._publish_diagnostics()
 
@@ -326,15 +330,50 @@ class JointModuleNode(Node):
                                f"{self.core.fault}, K_hat = "
                                f"{self.core.health.k_hat:.3f}")
 
-    def _save_state(self) -> None:
-        if self._state_file:
-            write_state(self._state_file, {"module": self.module, **self.core.snapshot()})
+    def _state(self) -> dict:
+        return {"module": self.module, **self.core.snapshot()}
 
-    def _log_event(self, event: str, t: float | None, residual: float | None) -> None:
-        if self._event_log is None:
+    def _submit_state(self) -> None:
+        """The periodic snapshot, written by the writer thread (no disk wait here)."""
+        self._durable.submit(state=self._state())
+        if self._durable.error:
+            self.get_logger().error(self._durable.error, throttle_duration_sec=5.0)
+
+    def _hand_over_flag(self, event: str, t: float | None, residual: float | None) -> None:
+        """A flag change (``event``): its event line and snapshot go to the disk first, the
+        flag is announced once they are there (:meth:`_announce_flag_on_disk`), so a kill
+        right after the announcement keeps it; the control loop does not wait meanwhile."""
+        fault = self._fault_handed = self.core.fault
+        if self._durable is None:
+            self._announce_flag(fault)
             return
+
+        def on_disk():                     # in the writer thread
+            self._fault_on_disk = fault
+            self._flag_on_disk.trigger()
+
+        self._durable.submit(state=self._state() if self._state_file else None,
+                             event=self._event_record(event, t, residual), then=on_disk)
+
+    def _announce_flag_on_disk(self) -> None:
+        if self._fault_on_disk is not None:
+            self._announce_flag(self._fault_on_disk)
+
+    def _announce_flag(self, fault: bool) -> None:
+        if fault != self._fault_published:
+            self._fault_published = fault
+            self._fault_pub.publish(Bool(data=fault))
+            self._publish_diagnostics()
+
+    def destroy_node(self) -> None:
+        if self._durable is not None and not self._durable.close():
+            self.get_logger().error("state file / event log: the last writes did not finish "
+                                    "within 5 s")
+        super().destroy_node()
+
+    def _event_record(self, event: str, t: float | None, residual: float | None) -> dict:
         core = self.core
-        self._event_log.append({
+        return ({
             "module": self.module, "event": event, "t": t, "wall_time": time.time(),
             "residual": residual,
             "threshold": core.detector.threshold, "k_hat": core.health.k_hat,
@@ -349,31 +388,31 @@ class JointModuleNode(Node):
         response.success, response.message = self.core.reset_fault()
         if response.success and was_latched:
             self.get_logger().warn(f"reset_fault: {response.message}")
-            self._log_event("fault_reset", self.core.last_time, self.core.detector.residual)
-            self._save_state()
-            self._publish_fault()
-            self._publish_diagnostics()
+            self._hand_over_flag("fault_reset", self.core.last_time,
+                                 self.core.detector.residual)
         else:
             self.get_logger().info(f"reset_fault: {response.message}")
         return response
 
     # --- reports ----------------------------------------------------------------------
-    def _publish_fault(self, force: bool = False) -> bool:
-        fault = self.core.fault
-        if force or fault != self._fault_published:
-            self._fault_pub.publish(Bool(data=fault))
-            self._fault_published = fault
-            return True
-        return False
+    def _publish_fault(self) -> None:
+        """The announced flag again (heartbeat, start, parameter change); at start the flag
+        of the resumed (or fresh) state, which is on disk already."""
+        if self._fault_published is None:
+            self._fault_published = self._fault_handed = self.core.fault
+        self._fault_pub.publish(Bool(data=self._fault_published))
 
     def _heartbeat(self) -> None:
-        self._publish_fault(force=True)
+        self._publish_fault()
         self._publish_diagnostics()
 
     def statuses(self) -> list[st.Status]:
         """What the node reports on /diagnostics: the core's status and, once a configuration
         was marginal, the configuration's (WARN while it is, OK after), listed first."""
         out = [self.core.status().named(f"mrr/{self.module}", self.module)]
+        if self._durable is not None and self._durable.error:
+            out.append(st.Status(st.WARN, self._durable.error).named(
+                f"mrr/{self.module}/state_file", self.module))
         warnings = self.setup.warnings
         if self._config_warned:
             message = "; ".join(warnings) if warnings else "within the known limits"

@@ -15,6 +15,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 
 from mrr_ftc_nodes import protocol
 from mrr_ftc_nodes.joint_module_node import JointModuleNode
@@ -32,7 +33,9 @@ class Harness:
         self.ex = ex
         ex.add_node(self.node)
         ex.add_node(self.probe)
-        self.commands, self.diags = [], []
+        self.commands, self.diags, self.faults = [], [], []
+        self.probe.create_subscription(Bool, "/mrr/m1/fault", lambda m: self.faults.append(m.data),
+                                       protocol.LATCHED_QOS)
         self.probe.create_subscription(JointState, "/mrr/m1/command", self.commands.append,
                                        protocol.COMMAND_QOS)
         self.probe.create_subscription(DiagnosticArray, "/diagnostics",
@@ -131,6 +134,8 @@ def test_state_and_event_log_survive_and_a_new_node_resumes(tmp_path):
             h.send(0.000)
             h.send(0.001, qdot=3.0)                    # residual far above threshold
             assert h.node.core.detector.fault
+            # announced only once on disk (written meanwhile by the node's writer thread)
+            assert spin_until(ex, lambda: h.faults[-1:] == [True])
             events = [json.loads(line) for line in log_file.read_text().splitlines()]
             assert events[-1]["event"] == "fault_raised" and events[-1]["module"] == "m1"
             assert events[-1]["t"] == 0.001 and events[-1]["residual"] != 0.0

@@ -81,23 +81,23 @@ def test_readme_commands_run_as_written(tmp_path):
         t0 = time.monotonic()
         proc = subprocess.run([*CLI, *shlex.split(command)[1:]], cwd=cwd, env=env,
                               capture_output=True, text=True, timeout=BOUND_S)
-        results[command] = (proc.returncode, time.monotonic() - t0, proc.stderr[-400:])
+        results[command] = (proc.returncode, time.monotonic() - t0, proc.stderr[-2000:])
 
     try:
         for command in commands:
             if command.startswith("mrr up "):
                 run(command)                       # first: it runs its own bridge
-        bridge_log = (tmp_path / "bridge.log").open("w")
         for command in commands:
             if not command.startswith(BACKGROUND):
                 continue
             lines = [re.sub(r"\bm1\b", m, command) for m in modules] \
                 if command.startswith("mrr module") else [command]
             for line in lines:
-                background.append(subprocess.Popen(
-                    [*CLI, *shlex.split(line)[1:]], cwd=cwd, env=env, stdin=subprocess.DEVNULL,
-                    stdout=bridge_log if "bridge" in line else subprocess.DEVNULL,
-                    stderr=subprocess.STDOUT if "bridge" in line else subprocess.DEVNULL))
+                name = "bridge" if "bridge" in line else shlex.split(line)[2]
+                with (tmp_path / f"{name}.log").open("w") as log:
+                    background.append(subprocess.Popen(
+                        [*CLI, *shlex.split(line)[1:]], cwd=cwd, env=env,
+                        stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT))
         deadline = time.monotonic() + BOUND_S
         while "done:" not in (tmp_path / "bridge.log").read_text():
             assert time.monotonic() < deadline, (tmp_path / "bridge.log").read_text()
@@ -110,7 +110,12 @@ def test_readme_commands_run_as_written(tmp_path):
     finally:
         stop_processes(background, timeout=10.0)
     failed = {c: r for c, r in results.items() if r[0] != 0}
-    assert not failed, failed
+    if failed:          # everything a reader needs to tell which process went wrong
+        for command, (code, took, stderr) in failed.items():
+            print(f"FAILED `{command}`: exit {code} after {took:.1f} s\n{stderr}")
+        for log in sorted(tmp_path.glob("*.log")):
+            print(f"--- {log.name} (last 3000 characters)\n{log.read_text()[-3000:]}")
+    assert not failed, sorted(failed)
     assert set(results) == {c for c in commands if not c.startswith(BACKGROUND)}
     assert (cwd / "results" / "sec5" / "metrics.json").exists()
     assert (cwd / "my.thresholds.yaml").exists()
