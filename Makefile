@@ -40,6 +40,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_scaling.py
 	$(BIN)/python bench/bench_lockstep.py
 	$(BIN)/python bench/bench_loss.py
+	$(BIN)/python bench/bench_isolation.py
 	$(BIN)/python bench/bench_record.py
 
 soak: $(STAMP)
