@@ -81,7 +81,8 @@ def test_readme_commands_run_as_written(tmp_path):
         t0 = time.monotonic()
         proc = subprocess.run([*CLI, *shlex.split(command)[1:]], cwd=cwd, env=env,
                               capture_output=True, text=True, timeout=BOUND_S)
-        results[command] = (proc.returncode, time.monotonic() - t0, proc.stderr[-2000:])
+        results[command] = (proc.returncode, time.monotonic() - t0,
+                            proc.stdout[-2000:] + proc.stderr[-2000:])
 
     try:
         for command in commands:
@@ -111,9 +112,9 @@ def test_readme_commands_run_as_written(tmp_path):
         stop_processes(background, timeout=10.0)
     failed = {c: r for c, r in results.items() if r[0] != 0}
     if failed:          # everything a reader needs to tell which process went wrong
-        for command, (code, took, stderr) in failed.items():
-            print(f"FAILED `{command}`: exit {code} after {took:.1f} s\n{stderr}")
-        for log in sorted(tmp_path.glob("*.log")):
+        for command, (code, took, output) in failed.items():
+            print(f"FAILED `{command}`: exit {code} after {took:.1f} s\n{output}")
+        for log in [*sorted(tmp_path.glob("*.log")), *sorted(cwd.rglob("logs/*.log"))]:
             print(f"--- {log.name} (last 3000 characters)\n{log.read_text()[-3000:]}")
     assert not failed, sorted(failed)
     assert set(results) == {c for c in commands if not c.startswith(BACKGROUND)}
