@@ -52,6 +52,11 @@ HOUSEKEEPING_S = 0.01      # how often the executor serves the non-per-step enti
 # one call per housekeeping drains them all within a few; a call that waits anew builds a
 # wait set over every entity, which is what costs (a late sample in realtime mode).
 HOUSEKEEPING_SPINS = 1
+# A single piece of work that keeps the loop from waiting again this long (wall time: it
+# blocked, or the process waited for a CPU) is logged (a warning naming it, at most once a
+# second) and kept in LeanLoop.stalls: half the 200 ms liveliness lease, so a module the
+# bridge reported lost says in its own log what held it.
+STALL_WARN_S = 0.1
 
 
 class LeanGroup(ReentrantCallbackGroup):
@@ -94,6 +99,7 @@ class LeanLoop:
         self._guards = [g for g in node.guards if g.callback_group is group]
         self.messages = 0           # messages taken by the loop
         self.housekeeping = 0       # executor services
+        self.stalls: list[tuple[str, float]] = []    # (what, seconds) above STALL_WARN_S
 
     def run(self, stop: Callable[[], bool] = lambda: False) -> None:
         """Until ``stop()`` is true or the context is shut down (SIGINT included)."""
@@ -112,8 +118,9 @@ class LeanLoop:
                 if now >= due + period or (now >= due and slack()):
                     if subs:
                         self._take()      # what came meanwhile first (see the docstring)
+                        now = self._timed("the per-step messages", now)
                     self._serve_executor()
-                    now = time.monotonic()
+                    now = self._timed("a housekeeping (executor: services, timers)", now)
                     due = now + period
                     if stop() or not context.ok():
                         break
@@ -126,6 +133,7 @@ class LeanLoop:
                     wait_set.add_guard_condition(guard.handle)
                 wait_set.add_guard_condition(sigint.handle)
                 wait_set.wait(max(0, int((due + period - now) * 1e9)))
+                woke = time.monotonic()
                 if subs and ready_of("subscription"):
                     self._take()
                 if timers:
@@ -139,9 +147,20 @@ class LeanLoop:
                     for guard in guards:
                         if guard.handle.pointer in ready:
                             guard.callback()
+                self._timed("the per-step work", woke)
         finally:
             self.group.served_by_executor = True
             sigint.destroy()
+
+    def _timed(self, what: str, since: float) -> float:
+        """Now; a stall (see STALL_WARN_S) if ``what`` took longer than that since ``since``."""
+        now = time.monotonic()
+        if now - since > STALL_WARN_S:
+            self.stalls.append((what, now - since))
+            self.node.get_logger().warn(
+                f"{what} took {1e3 * (now - since):.0f} ms of wall time (blocked, or waiting "
+                "for a CPU); the liveliness lease is 200 ms", throttle_duration_sec=1.0)
+        return now
 
     def drain(self) -> None:
         """Take every per-step message waiting now (after :meth:`run` returned)."""

@@ -5,6 +5,8 @@ a loop runs, the executor never takes their messages, and parameter services and
 the same node are still served."""
 from __future__ import annotations
 
+import time
+
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
@@ -13,7 +15,7 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-from mrr_ftc_nodes.lean_loop import LeanGroup, LeanLoop
+from mrr_ftc_nodes.lean_loop import STALL_WARN_S, LeanGroup, LeanLoop
 from test.rosutil import domain_for, ros_context, spin_until
 
 
@@ -84,3 +86,23 @@ def test_a_subscription_taking_message_objects_is_refused(monkeypatch):
         with pytest.raises(ValueError, match="encoder: a lean subscription must be raw"):
             LeanLoop(node, group, executor)
         node.destroy_node()
+
+
+def test_a_handler_that_holds_the_loop_is_reported_by_name(monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(73)))
+    with ros_context() as (_context, executor):
+        owner, peer, group, sub, pub, _got, _ticks, _other = _nodes(executor)
+        taken = []
+
+        def slow(data):            # a step that blocks, as an fsync on a busy disk did
+            taken.append(data)
+            time.sleep(1.5 * STALL_WARN_S)
+
+        pub.publish(serialize_message(JointState(name=["m1"], position=[1.0])))
+        loop = LeanLoop(owner, group, executor, handlers={sub: slow})
+        loop.run(stop=lambda: len(taken) == 1)
+        assert loop.stalls and loop.stalls[0][0] in ("the per-step work",
+                                                     "the per-step messages")
+        assert loop.stalls[0][1] >= 1.5 * STALL_WARN_S
+        owner.destroy_node()
+        peer.destroy_node()
