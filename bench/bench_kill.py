@@ -68,7 +68,7 @@ from rclpy.parameter import Parameter
 from mrr_ftc_nodes import protocol
 from mrr_ftc_nodes.core import latency
 from mrr_ftc_nodes.core.latency import LatencyConfig
-from mrr_ftc_nodes.lean_loop import LeanLoop
+from mrr_ftc_nodes.lean_loop import STALL_WARN_S, LeanLoop
 from mrr_ftc_nodes.share import configure_dds
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.bridge_node import BridgeNode
@@ -673,6 +673,9 @@ def main() -> int:
         finally:
             bench.close()
             left, removed = (0, 0) if args.keep_shm else remove_zombies(bench.owned)
+            # the lean loop's warnings of a loop held past half the lease (lean_loop.py)
+            stalls = [line for line in (Path(tmp) / "processes.log").read_text(
+                errors="replace").splitlines() if "of wall time" in line]
     if summary is None:
         return 3
 
@@ -698,6 +701,9 @@ def main() -> int:
         print(f"  {fl.kind} {fl.module} at "
               f"{time.strftime('%H:%M:%S', time.localtime(fl.wall_time))} during "
               f"{fl.during}{after}{since}{silent}\n    {cpu_text(fl)}")
+    print(f"processes' warnings of a loop held over {1e3 * STALL_WARN_S:.0f} ms: {len(stalls)}")
+    for line in stalls[:20]:
+        print(f"  {line}")
     late = sum(1 for k in kills if k.notice_s is not None and k.notice_s > NOTICE_GOAL_S)
     print(f"SIGKILL -> bridge notice [ms]: {_stats([k.notice_s for k in kills], 1e3)}; "
           f"{late} above {1e3 * NOTICE_GOAL_S:.0f} ms")
@@ -724,7 +730,8 @@ def main() -> int:
             "false_losses": [{**asdict(f), "starved": f.starved, "cpu_known": f.cpu_known}
                              for f in run.false_losses],
             "not_noticed": run.not_noticed, "not_reattached": run.not_reattached,
-            "cli_runs": run.cli_runs, "reconfigurations": summary["reconfigurations"]},
+            "cli_runs": run.cli_runs, "stall_warnings": stalls,
+            "reconfigurations": summary["reconfigurations"]},
             indent=1))
     return 0
 
