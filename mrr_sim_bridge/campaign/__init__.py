@@ -253,8 +253,7 @@ def auto_specs(plan: list[dict], setup: str, rate: float, shift: float) -> list[
     each of this set-up's and rate's runs of our controller again, events ``shift`` later."""
     out = []
     for spec in plan:
-        if (spec["setup"], spec["rate"], spec["controller"]) != (setup, rate, "ours") \
-                or spec["kind"] == "sensor":        # the sensor rows: calibrated only
+        if (spec["setup"], spec["rate"], spec["controller"]) != (setup, rate, "ours"):
             continue
         raw = with_auto(spec["raw"], shift)
         case = None if spec["case"] is None else {**spec["case"],

@@ -231,12 +231,11 @@ ISOLATION_GOAL_KINDS = ("actuator", "torque_sensor_stuck", "torque_sensor_offset
 
 
 def isolation_section(runs: list[dict], sensor_runs: list[dict], matrix: Matrix) -> list[str]:
-    """Sensor-fault rows next to the actuator ones (our scheme only): per set-up and rate the
-    confusion matrix true x reported class of the modules' own flags (core/isolation.py),
-    detection and latency per fault kind, the flags in fault-free runs and K_hat."""
-    rows = [(r["case"]["kind"] if r["kind"] == "sensor" else "actuator", r)
-            for r in [*sensor_runs, *(r for r in runs if r["kind"] == "fault"
-                                      and r["controller"] == "ours")]]
+    """Sensor-fault rows next to the actuator ones (our scheme only, with the calibrated
+    threshold and, when the matrix has those runs, with ``threshold: auto``): per set-up and
+    rate the confusion matrix true x reported class of the modules' own flags
+    (core/isolation.py), detection and latency per fault kind, the flags in fault-free runs
+    and K_hat."""
     lines = ["## Sensor faults and isolation (ours)", "",
              "Class named by the faulted module at its first flag after the onset "
              "(`–`: not detected before the run ended); `unknown` counts as not correct. "
@@ -244,39 +243,46 @@ def isolation_section(runs: list[dict], sensor_runs: list[dict], matrix: Matrix)
              "and noise-burst faults on their own rows.", ""]
     for s in matrix.setups:
         for rate in matrix.rates:
-            cell = [(k, r) for k, r in rows if r["setup"] == s and r["rate"] == rate]
-            if not cell:
-                continue
-            lines += [f"### {s} @ {rate:g} Hz", "",
-                      "| true kind | runs | actuator | torque_sensor | encoder | unknown | – | "
-                      "median latency ms | max latency ms | other modules flagged | "
-                      "max |K_hat change| | RMS before / after mrad |", "|---|" + "---|" * 11]
-            correct = total = 0
-            for kind in ("actuator", *matrix.sensor_kinds):
-                rs = [r for k, r in cell if k == kind]
-                if not rs:
-                    continue
-                views = [r["module_view"] for r in rs]
-                counts = [sum(1 for v in views if v["class"] == c) for c in REPORTED]
-                lat = sorted(v["latency_s"] for v in views if v["latency_s"] is not None)
-                true = "actuator" if kind == "actuator" else rs[0]["case"]["true_class"]
-                if kind in ISOLATION_GOAL_KINDS:
-                    total += len(rs)
-                    correct += sum(1 for v in views if v["class"] == true)
-                kdev = max((v["k_hat_max_dev_after"] for v in views), default=None) \
-                    if kind != "actuator" else None
-                rms = [_median([r[k] for r in rs if r.get(k) is not None])
-                       for k in ("rms_before_rad", "rms_after_rad")]
-                lines.append(
-                    f"| {kind} ({true}) | {len(rs)} | " + " | ".join(map(str, counts))
-                    + f" | {_f(1e3 * lat[len(lat) // 2] if lat else None, '{:.0f}')} | "
-                    f"{_f(1e3 * lat[-1] if lat else None, '{:.0f}')} | "
-                    f"{sum(v['other_flags'] for v in views)} | {_f(kdev, '{:.3f}')} | "
-                    f"{_f(_milli(rms[0]), '{:.3f}')} / {_f(_milli(rms[1]), '{:.3f}')} |")
-            free = [r for r in runs if r["setup"] == s and r["rate"] == rate
-                    and r["controller"] == "ours" and r["kind"] != "fault"]
-            ff = sum(r["module_view"]["false_flags"] for r in free)
-            lines += ["", f"Correct class: {correct}/{total}"
-                      + (f" ({100.0 * correct / total:.0f} %)" if total else "")
-                      + f"; module flags in {len(free)} fault-free runs: {ff}.", ""]
+            for ctrl, label in (("ours", "calibrated threshold"), (AUTO, "threshold: auto")):
+                lines += _isolation_cell(runs, sensor_runs, matrix, s, rate, ctrl, label)
     return lines
+
+
+def _isolation_cell(runs, sensor_runs, matrix, s, rate, ctrl, label) -> list[str]:
+    cell = [(r["case"]["kind"] if r["kind"] == "sensor" else "actuator", r)
+            for r in [*sensor_runs, *(r for r in runs if r["kind"] == "fault")]
+            if r["setup"] == s and r["rate"] == rate and r["controller"] == ctrl]
+    if not cell:
+        return []
+    lines = [f"### {s} @ {rate:g} Hz, {label}", "",
+             "| true kind | runs | actuator | torque_sensor | encoder | unknown | – | "
+             "median latency ms | max latency ms | other modules flagged | "
+             "max |K_hat change| | RMS before / after mrad |", "|---|" + "---|" * 11]
+    correct = total = 0
+    for kind in ("actuator", *matrix.sensor_kinds):
+        rs = [r for k, r in cell if k == kind]
+        if not rs:
+            continue
+        views = [r["module_view"] for r in rs]
+        counts = [sum(1 for v in views if v["class"] == c) for c in REPORTED]
+        lat = sorted(v["latency_s"] for v in views if v["latency_s"] is not None)
+        true = "actuator" if kind == "actuator" else rs[0]["case"]["true_class"]
+        if kind in ISOLATION_GOAL_KINDS:
+            total += len(rs)
+            correct += sum(1 for v in views if v["class"] == true)
+        kdev = max((v["k_hat_max_dev_after"] for v in views), default=None) \
+            if kind != "actuator" else None
+        rms = [_median([r[k] for r in rs if r.get(k) is not None])
+               for k in ("rms_before_rad", "rms_after_rad")]
+        lines.append(
+            f"| {kind} ({true}) | {len(rs)} | " + " | ".join(map(str, counts))
+            + f" | {_f(1e3 * lat[len(lat) // 2] if lat else None, '{:.0f}')} | "
+            f"{_f(1e3 * lat[-1] if lat else None, '{:.0f}')} | "
+            f"{sum(v['other_flags'] for v in views)} | {_f(kdev, '{:.3f}')} | "
+            f"{_f(_milli(rms[0]), '{:.3f}')} / {_f(_milli(rms[1]), '{:.3f}')} |")
+    free = [r for r in runs if r["setup"] == s and r["rate"] == rate
+            and r["controller"] == ctrl and r["kind"] != "fault"]
+    ff = sum(r["module_view"]["false_flags"] for r in free)
+    return lines + ["", f"Correct class: {correct}/{total}"
+                    + (f" ({100.0 * correct / total:.0f} %)" if total else "")
+                    + f"; module flags in {len(free)} fault-free runs: {ff}.", ""]

@@ -56,15 +56,20 @@ def test_writes_report_runs_thresholds_and_plots(result):
         assert set(cell) == set(campaign.DETECTORS)
         assert all(v > 0 for per in cell.values() for v in per.values())
     assert len(res.summary) == 3 * len(campaign.DETECTORS)
-    # sensor rows: 3 modules x 2 kinds, ours only; each named by the faulted module
+    # sensor rows: 3 modules x 2 kinds, ours with the calibrated threshold and on
+    # threshold: auto; each named by the faulted module
     sensor = json.loads((out / "sensor_runs.json").read_text())
-    assert len(sensor) == len(res.sensor_runs) == 6
+    assert len(sensor) == len(res.sensor_runs) == 12
+    assert sorted(r["controller"] for r in sensor) == ["ours"] * 6 + ["ours_auto"] * 6
     for r in sensor:
         assert r["module_view"]["class"] == r["case"]["true_class"], r["case"]
         assert r["module_view"]["latency_s"] <= 0.1
     assert "## Sensor faults and isolation (ours)" in report
-    assert "| actuator (actuator) | 2 | 2 | 0 | 0 | 0 | 0 |" in report
-    assert "Correct class: 8/8 (100 %)" in report
+    for label in ("calibrated threshold", "threshold: auto"):
+        cell = report[report.index(f"### sec5 @ 1000 Hz, {label}"):]
+        cell = cell[:cell.index("Correct class")]
+        assert "| actuator (actuator) | 2 | 2 | 0 | 0 | 0 | 0 |" in cell, label
+    assert report.count("Correct class: 8/8 (100 %)") == 2
 
 
 def test_ours_detects_both_section_v_faults(result):
