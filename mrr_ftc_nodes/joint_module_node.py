@@ -373,12 +373,12 @@ class JointModuleNode(Node):
 
     def _event_record(self, event: str, t: float | None, residual: float | None) -> dict:
         core = self.core
-        return ({
+        return {
             "module": self.module, "event": event, "t": t, "wall_time": time.time(),
             "residual": residual,
             "threshold": core.detector.threshold, "k_hat": core.health.k_hat,
             "class": core.fault_class, "evidence": core.isolation.evidence,
-            "k_hat_valid": not core.sensor_suspect})
+            "k_hat_valid": not core.sensor_suspect}
 
     def _on_reset_fault(self, _request: Trigger.Request,
                         response: Trigger.Response) -> Trigger.Response:

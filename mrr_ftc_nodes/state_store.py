@@ -19,6 +19,7 @@ import json
 import os
 import tempfile
 import threading
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
@@ -61,7 +62,7 @@ class DurableWriter:
         self.state_path = None if state_path is None else Path(state_path)
         self.events = None if event_path is None else EventLog(event_path)
         self.error = ""
-        self._jobs: list[tuple[str | None, str | None, Callable[[], None] | None]] = []
+        self._jobs: deque[tuple[str | None, str | None, Callable[[], None] | None]] = deque()
         self._cond = threading.Condition()
         self._busy = False
         self._closed = False
@@ -107,11 +108,11 @@ class DurableWriter:
                 self._cond.wait_for(lambda: self._jobs or self._closed)
                 if not self._jobs:
                     return
-                state, event, then = self._jobs.pop(0)
+                state, event, then = self._jobs.popleft()
                 self._busy = True
             try:
                 if event is not None:
-                    self._attempt(self.events.path, self.events.append_line, event)
+                    self._attempt(self.events.path, self.events.append, event)
                 if state is not None:
                     self._attempt(self.state_path, write_state, self.state_path, state)
                 if then is not None:
@@ -138,11 +139,8 @@ class EventLog:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh = self.path.open("a")
 
-    def append(self, record: dict) -> None:
-        self.append_line(json.dumps(record))
-
-    def append_line(self, text: str) -> None:
-        """Append one line of JSON text (``record`` already encoded)."""
+    def append(self, text: str) -> None:
+        """Append one record, already encoded as one line of JSON text."""
         self._fh.write(text + "\n")
         self._fh.flush()
         os.fsync(self._fh.fileno())
