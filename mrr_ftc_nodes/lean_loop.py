@@ -19,6 +19,10 @@ How:
   ``_rclpy.WaitSet`` (the low-level wait set ``rclpy.wait_for_message`` uses) over them and
   the SIGINT guard condition; each ready subscription is drained with
   ``take_message(type, raw=True)``, each ready timer is called;
+* the group's QoS event handlers (the bridge's liveliness-changed events) are in the same
+  wait set and handled as soon as they fire: served by the executor, one callback per
+  housekeeping, three modules lost at once were noticed one after the other, about 20 ms
+  apart in a realtime run (a housekeeping is deferred until the node is in slack);
 * every ``housekeeping_s`` the executor is spun with a zero timeout for the rest:
   parameter services (``mrr fault``, ``ros2 param set``), liveliness events, diagnostics,
   heartbeats, state snapshots.
@@ -40,6 +44,7 @@ import time
 from collections.abc import Callable
 
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.event_handler import EventHandler
 from rclpy.executors import Executor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -97,6 +102,8 @@ class LeanLoop:
                 raise ValueError(f"{sub.topic_name}: a lean subscription must be raw")
         self._timers = [t for t in node.timers if t.callback_group is group]
         self._guards = [g for g in node.guards if g.callback_group is group]
+        self._events = [w for w in node.waitables
+                        if w.callback_group is group and isinstance(w, EventHandler)]
         self.messages = 0           # messages taken by the loop
         self.housekeeping = 0       # executor services
         self.stalls: list[tuple[str, float]] = []    # (what, seconds) above STALL_WARN_S
@@ -104,9 +111,9 @@ class LeanLoop:
     def run(self, stop: Callable[[], bool] = lambda: False) -> None:
         """Until ``stop()`` is true or the context is shut down (SIGINT included)."""
         context = self.node.context
-        subs, timers, guards = self._subs, self._timers, self._guards
+        subs, timers, guards, events = self._subs, self._timers, self._guards, self._events
         sigint = SignalHandlerGuardCondition(context=context)
-        wait_set = _rclpy.WaitSet(len(subs), 1 + len(guards), len(timers), 0, 0, 0,
+        wait_set = _rclpy.WaitSet(len(subs), 1 + len(guards), len(timers), 0, 0, len(events),
                                   context.handle)
         ready_of = wait_set.get_ready_entities
         self.group.served_by_executor = False
@@ -132,6 +139,8 @@ class LeanLoop:
                 for guard in guards:
                     wait_set.add_guard_condition(guard.handle)
                 wait_set.add_guard_condition(sigint.handle)
+                for event in events:
+                    event.add_to_wait_set(wait_set)
                 wait_set.wait(max(0, int((due + period - now) * 1e9)))
                 woke = time.monotonic()
                 if subs and ready_of("subscription"):
@@ -147,6 +156,11 @@ class LeanLoop:
                     for guard in guards:
                         if guard.handle.pointer in ready:
                             guard.callback()
+                for event in events:
+                    if event.is_ready(wait_set):
+                        info = event.take_data()
+                        if info is not None:
+                            event.callback(info)
                 self._timed("the per-step work", woke)
         finally:
             self.group.served_by_executor = True

@@ -15,11 +15,12 @@ realtime step state machine, counters, detach policies). The shell here only mov
 * realtime: a steady-clock timer at control_rate * realtime_factor finishes and begins a
   step per tick.
 
-The per-step entities (command subscriptions taken as CDR bytes, the realtime timer, the
-stepping guard condition) are in a :class:`~mrr_ftc_nodes.lean_loop.LeanGroup`, served by a
+The per-step entities (command subscriptions taken as CDR bytes, their liveliness events,
+the realtime timer, the stepping guard condition) are in a
+:class:`~mrr_ftc_nodes.lean_loop.LeanGroup`, served by a
 :class:`~mrr_ftc_nodes.lean_loop.LeanLoop` from ``main()``; samples and /clock are published
-as CDR bytes (:mod:`mrr_ftc_nodes.cdr`), ordinary messages on the wire. The liveliness
-events, parameter services and the housekeeping timer stay with the executor.
+as CDR bytes (:mod:`mrr_ftc_nodes.cdr`), ordinary messages on the wire. Parameter services
+and the housekeeping timer stay with the executor.
 
 A module is noticed lost through the liveliness of its command writer (lease
 ``protocol.LIVELINESS_LEASE_S``) and live once that writer is alive and the bridge's encoder
@@ -164,14 +165,11 @@ class BridgeNode(Node):
                 event_callbacks=quiet)
             self._enc_bytes[m] = cdr.JointStateTemplate(m, [m], 1, 1)
             self._tq_bytes[m] = cdr.WrenchStampedTemplate(m)
-            self._cmd_sub[m] = sub = self.create_subscription(
+            self._cmd_sub[m] = self.create_subscription(
                 JointState, protocol.topic(m, protocol.COMMAND), self._command_cb(m),
                 protocol.COMMAND_QOS, callback_group=self.lean_group, raw=True,
                 event_callbacks=SubscriptionEventCallbacks(
                     liveliness=self._liveliness_cb(m), use_default_callbacks=False))
-            for handler in sub.event_handlers:     # liveliness: served by the executor
-                handler.callback_group = self.default_callback_group
-                self.default_callback_group.add_entity(handler)
         ros_params.add_on_set_check(self, (*PARAMETERS, *runtime_parameters(self.scenario)),
                                     self._apply_changes)
 

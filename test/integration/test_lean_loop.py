@@ -11,7 +11,10 @@ import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.qos import LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
@@ -104,5 +107,36 @@ def test_a_handler_that_holds_the_loop_is_reported_by_name(monkeypatch):
         assert loop.stalls and loop.stalls[0][0] in ("the per-step work",
                                                      "the per-step messages")
         assert loop.stalls[0][1] >= 1.5 * STALL_WARN_S
+        owner.destroy_node()
+        peer.destroy_node()
+
+
+def test_the_groups_liveliness_events_are_handled_by_the_loop_itself(monkeypatch):
+    """A lost lease is handled as it fires, not at the next housekeeping: here there is
+    none after the first (period 1000 s), so only the loop can have delivered it."""
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(74)))
+    lease = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
+                       liveliness_lease_duration=Duration(seconds=0.2))
+    with ros_context() as (context, executor):
+        owner, peer = Node("owner", context=context), Node("peer", context=context)
+        group = LeanGroup()
+        changes = []
+        sub = owner.create_subscription(
+            JointState, "command", lambda data: None, lease, callback_group=group, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(liveliness=changes.append,
+                                                       use_default_callbacks=False))
+        pub = peer.create_publisher(JointState, "command", lease)
+        for node in (owner, peer):
+            executor.add_node(node)
+        assert spin_until(executor, lambda: sub.handle.get_publisher_count() == 1)
+        pub.publish(JointState(name=["m1"]))                 # alive once, then silent
+        assert spin_until(executor, lambda: any(c.alive_count for c in changes))
+        deadline = time.monotonic() + 10.0
+        loop = LeanLoop(owner, group, executor, housekeeping_s=1000.0)
+        loop.run(stop=lambda: any(c.not_alive_count for c in changes)
+                 or time.monotonic() > deadline)
+        assert any(c.not_alive_count for c in changes), "the lost lease was not handled"
+        assert loop.housekeeping == 1                  # the executor spun once, at the start
         owner.destroy_node()
         peer.destroy_node()
