@@ -20,7 +20,11 @@ them at all):
   the module's policy (zero command) applies before the controller acts on the wrong
   position;
 * *torque-sensor step*: a one-sample jump :math:`J` of :math:`\tau_s` (against the previous
-  increment) significant against the noise of ``d`` (below) and of :math:`\tau_s`, followed
+  increment) significant against the noise of ``d`` (below) and of :math:`\tau_s`, that
+  starts the change (the increment before it within ``STEP_ISOLATION`` :math:`|J|` of the
+  ones before that: a physical torque change reaches the sensor through the link's
+  compliance over several samples, and a neighbour braking or its braked joint coming to
+  rest moves ``d`` through the rotor coupling much like a sensor step would), followed
   over ``step_window`` by a change of the torque balance :math:`\Delta d \approx -J/\gamma`
   (ratio within ``sensor_ratio`` .. ``2 - sensor_ratio``), the same in the first and the
   second half of that window (within ``1 - sensor_ratio``): a gain or offset step. A real
@@ -74,6 +78,8 @@ from mrr_ftc_nodes.core.params import IsolationConfig, NominalModel
 ACTUATOR, TORQUE_SENSOR, ENCODER, UNKNOWN = "actuator", "torque_sensor", "encoder", "unknown"
 CLASSES = (ACTUATOR, TORQUE_SENSOR, ENCODER, UNKNOWN)
 SENSOR_CLASSES = (TORQUE_SENSOR, ENCODER)
+# the increment of tau_s just before a sensor step's stays within this share of the jump
+STEP_ISOLATION = 0.25
 
 
 class FaultIsolator:
@@ -175,6 +181,15 @@ class FaultIsolator:
         if abs(jump) < 8.0 * math.sqrt(self._var_j) or abs(jump) / gamma < 6.0 * sig_d:
             return ""
         pts = list(st)
+        # The jump must start the change: a real change of the link torque (a neighbour
+        # braking, or its braked joint coming to rest, which moves d alike through the rotor
+        # coupling) reaches the sensor through the link's compliance over several samples,
+        # and a later sample of that transient, against the large increment before it,
+        # looked like a step of its own. (After a sensor step the increments are large too:
+        # the controller answers the reading, and the link torque follows.)
+        lead = sorted(x[0] for x in pts[max(1, k - 6):k - 1])
+        if abs(pts[k - 1][0] - lead[len(lead) // 2]) > STEP_ISOLATION * abs(jump):
+            return ""
         before = sum(x[1] for x in pts[1:k]) / (k - 1)
         after = sum(x[1] for x in pts[k:]) / (len(pts) - k)
         ratio = -(after - before) / (jump / gamma)

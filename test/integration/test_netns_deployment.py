@@ -9,12 +9,14 @@ Checked:
   period), and the traffic really crossed the hosts' interfaces;
 * a module's link cut mid-run: noticed within the lease, its joint braked (or limp), the
   other modules neither lost nor missing a step; the link healed: re-attached within 1 s,
-  the module resumes without a fault flag (with ``limp``: no flag anywhere; with ``brake``
-  the neighbours' flags, if any, only at the brake step: the README's known jolt of a
-  braked joint through the coupling, not a network effect);
-* the bridge's own link cut (realtime, 500 Hz): every module noticed lost and braked, all
-  re-attached after the heal, no fault flag after the notice (flags on the samples of the
-  lease window, in which the bridge held the last commands, are the known limit: xfail);
+  the module resumes without a fault flag, and no other module raises one (the base
+  module cut off with ``brake``: its braking and its joint coming to rest move the distal
+  modules' torque sensors and torque balance alike through the rotor coupling);
+* the bridge's own link cut (realtime, 500 Hz): every module noticed lost within the lease
+  and braked, all re-attached within 1 s of the heal, no fault flag anywhere (in realtime
+  the bridge holds each module's last command until the lease runs out; flags on that
+  window were seen here while the bridge handled its liveliness events one per
+  housekeeping, noticing the three modules up to 45 ms apart, and not since);
 * ``mrr deploy`` stopped by SIGTERM leaves no namespace, link or process behind.
 
 Where namespaces cannot be created (not root, no ``ip``), every test here is skipped with the
@@ -41,8 +43,7 @@ ROOT = Path(__file__).resolve().parents[2]
 DEPLOYMENT = ROOT / "config/deployments/sec5_hosts.yaml"
 LEASE_S = 0.2
 NOTICE_LIMIT_S = 0.25 + 0.05      # the 250 ms goal plus the bridge picking the event up
-REATTACH_LIMIT_S = 2.0     # the goal is 1 s (bench_netns.py measures it); 1.44 s was seen
-#                            once at a load average of 20, so the test leaves room for that
+REATTACH_LIMIT_S = 1.0     # the goal (bench_netns.py measures the spread)
 RUN_LIMIT_S = 90.0
 
 _REASON = netns.can_create()
@@ -118,29 +119,28 @@ def _run_partition(deploy, raw, tmp_path, host, *, at, length, domain, **kwargs)
     return summary, events, report
 
 
-@pytest.mark.parametrize("policy", ["brake", "limp"])
+@pytest.mark.parametrize(("host", "policy"), [("j1", "brake"), ("j3", "brake"),
+                                              ("j3", "limp")])
 def test_a_module_cut_off_is_stopped_in_time_and_resumes_after_the_heal(sec5_hosts, tmp_path,
-                                                                        policy):
+                                                                        host, policy):
     raw = sec5(5.0, [])                                         # fault-free: any flag is false
     summary, events, report = _run_partition(
-        sec5_hosts, raw, tmp_path, "j3", at=0.8, length=0.5, policy=policy,
-        domain=domain_for(98 if policy == "brake" else 99))
+        sec5_hosts, raw, tmp_path, host, at=0.8, length=0.5, policy=policy,
+        domain=domain_for({"j1": 96, "j3": 98}[host] if policy == "brake" else 99))
+    cut = "m" + host[1:]
     [row] = report["cuts"]
-    assert row["module"] == "m3" and row["action"] == policy and row["lost_before_heal"]
+    assert row["module"] == cut and row["action"] == policy and row["lost_before_heal"]
     assert LEASE_S * 0.8 <= row["notice_s"] <= NOTICE_LIMIT_S, row
     assert row["reattach_s"] is not None and row["reattach_s"] <= REATTACH_LIMIT_S, row
     assert row["reattach_action"] == "release"
     assert report["false_losses"] == [], "a module that was not cut off was reported lost"
-    for name in ("m1", "m2"):
+    others = [m for m in ("m1", "m2", "m3") if m != cut]
+    for name in others:
         assert summary["counters"][name]["missed"] == 0
     assert summary["steps"] == summary["steps_planned"]
-    assert events["m3"] == [], "the module cut off raised a fault flag after the heal"
-    braked_at = next(r["sim_t"] for r in summary["reconfigurations"] if r["kind"] == "lost")
-    for name in ("m1", "m2"):
-        if policy == "limp":
-            assert events[name] == []
-        else:                     # the known jolt of a braking joint, and nothing else
-            assert all(abs(e["t"] - braked_at) <= 0.005 for e in events[name]), events[name]
+    assert events[cut] == [], "the module cut off raised a fault flag after the heal"
+    assert {m: events[m] for m in others} == dict.fromkeys(others, []), \
+        "a module that was not cut off raised a fault flag"
 
 
 def test_the_bridge_cut_off_stops_every_joint_and_all_come_back(sec5_hosts, tmp_path):
@@ -155,20 +155,9 @@ def test_the_bridge_cut_off_stops_every_joint_and_all_come_back(sec5_hosts, tmp_
         assert row["notice_s"] <= NOTICE_LIMIT_S, row
         assert row["reattach_s"] is not None and row["reattach_s"] <= REATTACH_LIMIT_S, row
     assert report["false_losses"] == []
-    # Known limit (README, Deploying on a robot): in realtime the bridge holds each module's
-    # last command until it notices the loss, the module's observer assumes its own commands
-    # and sees that lease window's samples late, repaired after the heal; a flag raised on
-    # them is that, a flag on any later sample is a failure.
     lost_at = {r["module"]: r["sim_t"] for r in summary["reconfigurations"] if r["kind"] == "lost"}
-    window = {r["module"]: (lost_at[r["module"]] - r["notice_s"] - 0.05,
-                            lost_at[r["module"]] + 0.005)
-              for r in report["cuts"]}       # realtime: simulated s = wall s since the cut
-    outside = {m: [e["t"] for e in ev if not window[m][0] <= e["t"] <= window[m][1]]
-               for m, ev in events.items()}
-    assert outside == {"m1": [], "m2": [], "m3": []}, "a fault flag outside the lease window"
-    held = {m: [e["t"] for e in ev] for m, ev in events.items() if ev}
-    if held:
-        pytest.xfail(f"known limit: flags on the held-command window before the notice: {held}")
+    assert events == {"m1": [], "m2": [], "m3": []}, \
+        f"a fault flag through the bridge's partition (lost at t_sim {lost_at})"
 
 
 def test_sigterm_of_mrr_deploy_leaves_nothing_behind(tmp_path):

@@ -612,12 +612,17 @@ def braked_interval_flags(max_gap: float, victim: str = "m3", at: float = 1.0,
 
 
 @pytest.mark.parametrize(("victim", "at"), [("m1", 1.0), ("m3", 1.0), ("m3", 0.2),
-                                           ("m3", 0.247)])
+                                           ("m3", 0.247), ("m1", 1.1), ("m1", 1.75),
+                                           ("m2", 0.4), ("m2", 1.2)])
 def test_braking_a_moving_joint_raises_no_fault_in_its_neighbours(victim, at):
     """The shipped Section V modules have friction brakes (actuator.brake_torque): a lost
     module's joint decelerates at a bounded torque, and the neighbours' detectors and sensor
     signatures stay quiet (a brake at 0.2 or 0.247 s was once read as a torque-sensor step
-    of both neighbours). With ideal locks (brake_torque 0) the one-step stop flags both."""
+    of both neighbours; m1 braked at 1.1 or 1.75 s and m2 at 0.4 or 1.2 s made the distal
+    modules' torque sensors and torque balance move together through the rotor coupling,
+    at the brake or when the braked joint came to rest, and were read as a torque-sensor
+    step until the step test required the jump to stand alone). With ideal locks
+    (brake_torque 0) the one-step stop flags both."""
     flags = braked_interval_flags(0.1, victim, at=at, s=scen(at + 0.8, events=[]))
     assert all(flags[n] == [] for n in flags), flags
     if victim == "m3" and at == 1.0:
