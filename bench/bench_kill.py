@@ -34,7 +34,9 @@ Each healthy loss also says whether it is explained by CPU starvation (the lost 
 main thread, which asserts its liveliness, or the bridge's threads, which receive it, were
 runnable but waiting for a CPU >= STARVED_MS over the lease before the notice, from
 /proc/<pid>/task/*/schedstat), how far the lockstep got and whom it awaited meanwhile, and
-the last change of any module's command writers the bridge saw. ``--signal INT`` stops
+the last change of any module's command writers the bridge saw. The run is fault-free
+(Section V with its calibrated thresholds for 3 modules at 1 kHz), so every fault flag in
+the modules' event log is printed as a false one (goal 0). ``--signal INT`` stops
 modules cleanly instead of SIGKILL; ``--max-load`` first waits for a quieter machine (it
 is shared: the load average during the run is printed). A ROS domain with other nodes on
 it is refused, and the run is aborted if foreign nodes join it.
@@ -61,7 +63,7 @@ from pathlib import Path
 
 import rclpy
 import yaml
-from bench_lockstep import chain_raw
+from bench_lockstep import chain_raw, sec5_raw
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
@@ -70,6 +72,7 @@ from mrr_ftc_nodes.core import latency
 from mrr_ftc_nodes.core.latency import LatencyConfig
 from mrr_ftc_nodes.lean_loop import STALL_WARN_S, LeanLoop
 from mrr_ftc_nodes.share import configure_dds
+from mrr_ftc_nodes.state_store import read_events
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.bridge_node import BridgeNode
 from mrr_sim_bridge.tools.demo import module_command
@@ -290,7 +293,12 @@ def domain_in_use(wait_s: float = 1.5) -> list[str]:
 class Bench:
     def __init__(self, args, folder: Path):
         self.args, self.folder = args, folder
-        raw = chain_raw(args.modules, args.duration, args.rate)
+        # Section V with its calibrated thresholds (armed at once), so that every fault
+        # flag of this fault-free run counts; other sizes and rates learn theirs (auto)
+        sec5 = args.modules == 3 and args.rate == 1000.0
+        raw = (sec5_raw(args.duration) if sec5
+               else chain_raw(args.modules, args.duration, args.rate))
+        self.thresholds = "calibrated (Section V)" if sec5 else "auto (commissioning 8 s)"
         scen_file = folder / "scenario.yaml"
         scen_file.write_text(yaml.safe_dump(raw))
         self.scen = scen = scenario_mod.load(scen_file)
@@ -673,6 +681,8 @@ def main() -> int:
         finally:
             bench.close()
             left, removed = (0, 0) if args.keep_shm else remove_zombies(bench.owned)
+            flags = [e for e in read_events(Path(tmp) / "state" / "fault_events.jsonl")
+                     if e.get("event") == "fault_raised"]
             # the lean loop's warnings of a loop held past half the lease (lean_loop.py)
             stalls = [line for line in (Path(tmp) / "processes.log").read_text(
                 errors="replace").splitlines() if "of wall time" in line]
@@ -701,6 +711,9 @@ def main() -> int:
         print(f"  {fl.kind} {fl.module} at "
               f"{time.strftime('%H:%M:%S', time.localtime(fl.wall_time))} during "
               f"{fl.during}{after}{since}{silent}\n    {cpu_text(fl)}")
+    print(f"fault flags raised (a fault-free run; thresholds {bench.thresholds}; goal 0): "
+          f"{len(flags)}" + "".join(f"\n  {e['module']} at t_sim {e['t']:.3f} s: "
+                                    f"{e['class']}, {e['evidence']}" for e in flags))
     print(f"processes' warnings of a loop held over {1e3 * STALL_WARN_S:.0f} ms: {len(stalls)}")
     for line in stalls[:20]:
         print(f"  {line}")
@@ -730,7 +743,7 @@ def main() -> int:
             "false_losses": [{**asdict(f), "starved": f.starved, "cpu_known": f.cpu_known}
                              for f in run.false_losses],
             "not_noticed": run.not_noticed, "not_reattached": run.not_reattached,
-            "cli_runs": run.cli_runs, "stall_warnings": stalls,
+            "cli_runs": run.cli_runs, "stall_warnings": stalls, "fault_flags": flags,
             "reconfigurations": summary["reconfigurations"]},
             indent=1))
     return 0

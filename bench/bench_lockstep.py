@@ -49,6 +49,14 @@ def chain_raw(n: int, duration: float, rate: float) -> dict:
     return raw
 
 
+def sec5_raw(duration: float) -> dict:
+    """Section V, fault-free, with its calibrated thresholds (armed from the start)."""
+    raw = scenario_mod.load_raw(ROOT / "config/scenarios/paper_sec5.yaml")
+    raw["thresholds_file"] = str(ROOT / "config/scenarios" / raw["thresholds_file"])
+    raw.update(duration=duration, events=[])
+    return raw
+
+
 def start_modules(raw: dict, folder: Path,
                   extra_args=lambda name: []) -> list[subprocess.Popen]:
     """One joint_module process per module of ``raw``; ``extra_args(name)`` adds ROS

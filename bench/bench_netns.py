@@ -8,9 +8,11 @@ seeing it live again.
 "one host": the bridge and every module in one namespace (their traffic is local, through
 the kernel's loopback path, as in every other benchmark); "across": one namespace per module
 and one for the bridge on a Linux bridge device, UDP between them. Both are run alternately
-``--repeats`` times. The cuts: ``--cuts`` partitions of ``j3`` (0.5 s each, 1.5 s apart) in
-one lockstep run of Section V with the brake policy. The discovery settings (static peers,
-subnet multicast): wall time from starting the processes until the bridge steps. Prints
+``--repeats`` times. The cuts: ``--cuts`` partitions of ``j1``, ``j2``, ``j3`` in turn (0.5 s
+each, 1.5 s apart) in one lockstep run of Section V (fault-free, its calibrated thresholds)
+with the brake policy; every fault flag raised in that run is printed (goal 0). The
+discovery settings (static peers, subnet multicast): wall time from starting the processes
+until the bridge steps. Prints
 figures; asserts nothing. The machine is shared: figures vary between runs, compare the
 ratio of the same run.
 """
@@ -24,7 +26,7 @@ import time
 from pathlib import Path
 
 from bench_kill import _stats
-from bench_lockstep import chain_raw
+from bench_lockstep import chain_raw, sec5_raw
 
 from mrr_sim_bridge.tools import deployment, netns
 from mrr_sim_bridge.tools.deploy import DeployRun, partition_report
@@ -53,19 +55,22 @@ def steps_per_s(dep, raw, folder: Path, domain: int) -> tuple[float, float]:
         return run.wait_done(600.0)["steps_per_s"], started
 
 
-def cuts(raw, folder: Path, k: int, domain: int) -> dict:
+def cuts(raw, folder: Path, k: int, domain: int) -> tuple[dict, dict]:
+    """``k`` partitions of j1, j2, j3 in turn; the partition report and the fault events."""
     dep = layout(3, across=True)
     with DeployRun(dep, raw, folder, domain_id=domain) as run:
         t0 = run.wait_started()
         for i in range(k):
             if run.wait_bridge_until(t0 + 1.0 + 1.5 * i):
                 break
-            run.set_link("j3", False)
+            host = f"j{i % 3 + 1}"
+            run.set_link(host, False)
             if run.wait_bridge_until(time.time() + 0.5):
                 break
-            run.set_link("j3", True)
+            run.set_link(host, True)
         summary = run.wait_done(600.0)
-    return partition_report(dep, summary, run.cuts)
+        events = run.fault_events()
+    return partition_report(dep, summary, run.cuts), events
 
 
 def spread(values) -> str:
@@ -108,14 +113,18 @@ def main() -> int:
             print(f"discovery {discovery}: processes started -> bridge stepping with 3 "
                   f"modules on 3 hosts: {', '.join(f'{s:.2f}' for s in starts)} s")
         if args.cuts:
-            raw = chain_raw(3, 2.0 + 1.5 * args.cuts * 1.5, 1000.0)
-            report = cuts(raw, folder, args.cuts, domain)
+            report, events = cuts(sec5_raw(2.0 + 1.5 * args.cuts * 1.5), folder, args.cuts,
+                                  domain)
             rows = report["cuts"]
-            print(f"{len(rows)} cuts of j3 (m3) for 0.5 s, lockstep, brake: cut -> braked "
-                  f"{spread(r['notice_s'] for r in rows)} (goal <= 250 ms); heal -> live "
-                  f"again {spread(r['reattach_s'] for r in rows)} (goal <= 1 s); actions "
+            flags = {m: [round(e["t"], 3) for e in ev if e["event"] == "fault_raised"]
+                     for m, ev in events.items()}
+            print(f"{len(rows)} cuts of j1, j2, j3 in turn for 0.5 s, Section V fault-free, "
+                  f"lockstep, brake: cut -> braked {spread(r['notice_s'] for r in rows)} "
+                  f"(goal <= 250 ms); heal -> live again "
+                  f"{spread(r['reattach_s'] for r in rows)} (goal <= 1 s); actions "
                   f"{sorted({r['action'] for r in rows if r['action']})}; healthy modules "
-                  f"reported lost: {len(report['false_losses'])}")
+                  f"reported lost: {len(report['false_losses'])}; fault flags (any module, "
+                  f"goal 0): {sum(map(len, flags.values()))} {flags}")
     return 0
 
 
