@@ -93,6 +93,7 @@ class FaultIsolator:
         self._hist: deque[tuple[float, float]] = deque(maxlen=self._n)   # (tau_s, d)
         self._ns = max(4, math.ceil(config.step_window / control_period))
         self._steps: deque[tuple] = deque(maxlen=2 * self._ns + 2)   # (dtau, d, qdot)
+        self._moving = [0, 0]         # samples of _steps with qdot > and < moving_velocity
         self._var_d = math.nan        # EWMA of (d_k - d_k-1)^2
         self._var_j = math.nan        # EWMA of the second difference of tau_s, squared
         self._ewma = 1.0 - math.exp(-control_period / 1.0)
@@ -107,7 +108,7 @@ class FaultIsolator:
         """A new time base (hand-over, resync): no step across the gap is evidence."""
         self._prev = None
         self._hist.clear()
-        self._steps.clear()
+        self._clear_steps()
         self._same_tau = self._same_enc = 0
 
     def observe(self, dt: float, q: float, qdot: float, tau_s: float, tau_applied: float,
@@ -129,7 +130,7 @@ class FaultIsolator:
              - (n.sensor_gain * tau_s + n.sensor_offset) / n.gear_ratio)
         self._hist.append((tau_s, d))
         if not judge:
-            self._steps.clear()
+            self._clear_steps()
             self._same_tau = self._same_enc = 0
             return ""
         if self.sensor_fault:
@@ -167,12 +168,18 @@ class FaultIsolator:
             else:
                 self._var_d += a * (dd * dd - self._var_d)
                 self._var_j += a * (dj * dj - self._var_j)
+        v, moving = self.config.moving_velocity, self._moving
+        if len(st) == st.maxlen:                  # the oldest sample leaves the window
+            old = st[0][2]
+            moving[0] -= old > v
+            moving[1] -= old < -v
         st.append((dtau, d, qdot))
+        moving[0] += qdot > v
+        moving[1] += qdot < -v
         ns = self._ns
         if len(st) < 2 * ns + 2:
             return ""
-        v = self.config.moving_velocity
-        if not (all(x[2] > v for x in st) or all(x[2] < -v for x in st)):
+        if not (moving[0] == len(st) or moving[1] == len(st)):    # all one way, moving
             return ""
         k = ns + 1                              # the candidate jump sample
         jump = st[k][0] - st[k - 1][0]
@@ -206,6 +213,10 @@ class FaultIsolator:
             return ""
         return (f"torque sensor stepped by {jump:.3g} N m, torque balance by "
                 f"{after - before:.3g} N m (motor side), ratio {ratio:.2f}")
+
+    def _clear_steps(self) -> None:
+        self._steps.clear()
+        self._moving = [0, 0]
 
     def _found(self, cls: str, why: str) -> str:
         self.sensor_fault, self.evidence = cls, why

@@ -562,7 +562,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("campaign", help="ours vs baseline controllers and detectors on a "
                                         "seeded fault-scenario matrix; results/campaign")
-    p.add_argument("--quick", action="store_true", help="small matrix, under 2 minutes")
+    p.add_argument("--quick", action="store_true",
+                   help="small matrix (about 6 minutes on 2 cores)")
     p.add_argument("--out", default="results/campaign", help="output folder")
     p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
     p.add_argument("--mcap", action="store_true", help="every run as OUT/runs/<run>.mcap")
