@@ -19,12 +19,15 @@ How:
   ``_rclpy.WaitSet`` (the low-level wait set ``rclpy.wait_for_message`` uses) over them and
   the SIGINT guard condition; each ready subscription is drained with
   ``take_message(type, raw=True)``, each ready timer is called;
-* the group's QoS event handlers (the bridge's liveliness-changed events) are in the same
-  wait set and handled as soon as they fire: served by the executor, one callback per
-  housekeeping, three modules lost at once were noticed one after the other, about 20 ms
-  apart in a realtime run (a housekeeping is deferred until the node is in slack);
+* the liveliness-changed events of the group's subscriptions (the bridge's notice of a lost
+  module) are in the same wait set and handled as soon as they fire: served by the
+  executor, one callback per housekeeping, three modules lost at once were noticed one
+  after the other, about 20 ms apart in a realtime run (a housekeeping is deferred until
+  the node is in slack). Their other event handlers (rclpy's incompatible-QoS and
+  incompatible-type warnings) are handed to the node's default group: adding them to the
+  wait set at every wait would cost each step a few µs for a warning;
 * every ``housekeeping_s`` the executor is spun with a zero timeout for the rest:
-  parameter services (``mrr fault``, ``ros2 param set``), liveliness events, diagnostics,
+  parameter services (``mrr fault``, ``ros2 param set``), those warnings, diagnostics,
   heartbeats, state snapshots.
 
 When: a housekeeping costs a few hundred µs (the executor builds a wait set over every
@@ -44,7 +47,7 @@ import time
 from collections.abc import Callable
 
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.event_handler import EventHandler
+from rclpy.event_handler import EventHandler, QoSSubscriptionEventType
 from rclpy.executors import Executor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -62,6 +65,8 @@ HOUSEKEEPING_SPINS = 1
 # second) and kept in LeanLoop.stalls: half the 200 ms liveliness lease, so a module the
 # bridge reported lost says in its own log what held it.
 STALL_WARN_S = 0.1
+# QoS events of the group's subscriptions that the loop itself handles (the rest: executor)
+PER_STEP_EVENTS = (QoSSubscriptionEventType.RCL_SUBSCRIPTION_LIVELINESS_CHANGED,)
 
 
 class LeanGroup(ReentrantCallbackGroup):
@@ -102,8 +107,15 @@ class LeanLoop:
                 raise ValueError(f"{sub.topic_name}: a lean subscription must be raw")
         self._timers = [t for t in node.timers if t.callback_group is group]
         self._guards = [g for g in node.guards if g.callback_group is group]
-        self._events = [w for w in node.waitables
-                        if w.callback_group is group and isinstance(w, EventHandler)]
+        self._events = []
+        for handler in node.waitables:
+            if handler.callback_group is not group or not isinstance(handler, EventHandler):
+                continue
+            if handler.event_type in PER_STEP_EVENTS:
+                self._events.append(handler)
+            else:                                   # a warning: logged between steps
+                handler.callback_group = node.default_callback_group
+                node.default_callback_group.add_entity(handler)
         self.messages = 0           # messages taken by the loop
         self.housekeeping = 0       # executor services
         self.stalls: list[tuple[str, float]] = []    # (what, seconds) above STALL_WARN_S

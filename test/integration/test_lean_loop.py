@@ -140,3 +140,27 @@ def test_the_groups_liveliness_events_are_handled_by_the_loop_itself(monkeypatch
         assert loop.housekeeping == 1                  # the executor spun once, at the start
         owner.destroy_node()
         peer.destroy_node()
+
+
+def test_the_other_qos_events_of_the_group_are_served_between_steps(monkeypatch):
+    """An incompatible-QoS event of a per-step subscription is a warning for the executor
+    (at a housekeeping), not a per-step entity: still delivered while the loop runs."""
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(75)))
+    reliable = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+    best_effort = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+    with ros_context() as (context, executor):
+        owner, peer = Node("owner", context=context), Node("peer", context=context)
+        group = LeanGroup()
+        warned = []
+        owner.create_subscription(
+            JointState, "encoder", lambda data: None, reliable, callback_group=group, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=warned.append))
+        for node in (owner, peer):
+            executor.add_node(node)
+        loop = LeanLoop(owner, group, executor)
+        peer.create_publisher(JointState, "encoder", best_effort)
+        deadline = time.monotonic() + 10.0
+        loop.run(stop=lambda: bool(warned) or time.monotonic() > deadline)
+        assert warned and warned[0].total_count >= 1
+        owner.destroy_node()
+        peer.destroy_node()
