@@ -320,7 +320,10 @@ def json_schema() -> dict[str, Any]:
 
 # --- rules over the control rate and several settings ------------------------------------
 LAM_DT_LIMIT = 1.0        # refused at or above: the sliding-variable update is unstable
-LAM_DT_MARGINAL = 0.5     # warned above: the soak's loop broke at 1.0 only after 8 minutes
+# warned above: the 6-module chain (campaign/chains.py) at 200 Hz broke into a saturated
+# oscillation within 5 s at lambda dt = 0.175 ... 0.5 and held at 0.1 and 0.125, where the
+# paper's two set-ups hold at 0.5 (a longer chain loads the base modules' loops more)
+LAM_DT_MARGINAL = 0.125
 OBSERVER_STEP_LIMIT = 2.0     # refused at or above: explicit Euler of the error diverges
 OBSERVER_STEP_MARGINAL = 1.0  # warned above: the error changes sign at every sub-step
 
@@ -349,9 +352,10 @@ def check_rates(config: ModuleConfig, control_rate: float, path: str = "") -> tu
     if lam_dt > LAM_DT_MARGINAL:
         warnings.append(
             f"{where('controller.lam')} * (1/control_rate) = {lam_dt:.4} is above "
-            f"{LAM_DT_MARGINAL:g}, marginal: at 1 the loop held for 8 minutes, then broke into "
-            f"a saturated oscillation; lam <= {LAM_DT_MARGINAL * control_rate:g} 1/s keeps it "
-            f"<= {LAM_DT_MARGINAL:g} at {control_rate:g} Hz")
+            f"{LAM_DT_MARGINAL:g}, marginal: the paper's set-ups hold up to 0.5, but a "
+            f"6-module chain broke into a saturated oscillation at 0.175 and above (and the "
+            f"3-module chain at 1, after 8 minutes); lam <= {LAM_DT_MARGINAL * control_rate:g} "
+            f"1/s keeps it <= {LAM_DT_MARGINAL:g} at {control_rate:g} Hz")
     substeps = config.observer.substeps
     step = observer_rate(config) * dt / substeps
     needed = math.floor(observer_rate(config) * dt / OBSERVER_STEP_LIMIT) + 1

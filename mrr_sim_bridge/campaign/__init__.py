@@ -29,6 +29,10 @@ control rate, 1 kHz and 200 Hz; per controller ours / pd / pid / computed_torque
    sensor's offset ramps to a random +-value in ``offset_range``, as 50 ms steps),
    ``noise`` (torque-sensor noise x5 and half the encoder resolution).
 
+The reconfigured chains (``chain2/4/6``) take lambda of eq. (20) by the rate
+(:attr:`.matrix.Setup.sliding_slope`, :func:`.chains.sliding_slope`); the paper's set-ups
+keep the paper's lambda at every rate. The report says which ran where.
+
 The onsets, payloads, drifts and noise seeds are drawn once per case from ``seed`` and
 shared by all controllers and rates (paired comparison). The detectors are passive, so all
 four watch each closed loop; the controller changes the loop (tracking and what each
@@ -53,6 +57,7 @@ Jobs run in a ``ProcessPoolExecutor`` (2 workers by default), with a tqdm bar.
 """
 from __future__ import annotations
 
+import functools
 import json
 import sys
 import time
@@ -137,8 +142,9 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
     seed = 1000
     for s in matrix.setups:
         setup, base = SETUPS[s], bases[s]
+        at_rate = functools.partial(with_rate, sliding_slope=setup.sliding_slope)
         cal_variants = calibration.variants(
-            with_rate(base, matrix.rates[0], matrix.calibration_duration),
+            at_rate(base, matrix.rates[0], matrix.calibration_duration),
             seeds=matrix.calibration_seeds,
             payloads=setup.calibration_payloads[:matrix.calibration_payloads])
         cases = ([c for c in matrix.cases if c.setup == s] if matrix.cases is not None
@@ -152,7 +158,7 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
             for _ in range(matrix.fault_free_repeats):
                 seed += 1
                 free.append((kind, fault_free_variant(
-                    with_rate(base, matrix.rates[0], matrix.fault_free_duration), kind, setup,
+                    at_rate(base, matrix.rates[0], matrix.fault_free_duration), kind, setup,
                     rng, seed)))
         controllers = [c for c in matrix.controllers
                        if setup.controllers is None or c in setup.controllers]
@@ -161,7 +167,7 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
         for rate in matrix.rates:
             for c in sensor_cases:
                 sensor_seed += 1      # a counter of its own: the other seeds stay as before
-                raw = with_rate(base, rate, c.onset + matrix.after_onset)
+                raw = at_rate(base, rate, c.onset + matrix.after_onset)
                 raw["seed"] = sensor_seed
                 raw["events"] = [c.event()]
                 eval_plan.append({"phase": "evaluation", "setup": s, "rate": rate,
@@ -170,12 +176,12 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
                                   "raw": raw, "cost": job_cost(raw, "ours")})
             for ctrl in controllers:
                 for v in cal_variants:
-                    raw = with_rate(v.raw, rate, matrix.calibration_duration)
+                    raw = at_rate(v.raw, rate, matrix.calibration_duration)
                     cal_specs.append({"phase": "calibration", "setup": s, "rate": rate,
                                       "controller": ctrl, "kind": v.name, "case": None,
                                       "raw": raw, "cost": job_cost(raw, ctrl)})
                 for c, case_seed in zip(cases, case_seeds, strict=True):
-                    raw = with_rate(base, rate, c.onset + matrix.after_onset)
+                    raw = at_rate(base, rate, c.onset + matrix.after_onset)
                     raw["seed"] = case_seed
                     raw["events"] = [{"t": c.onset, "module": c.module,
                                       "actuator_effectiveness": c.severity}]
@@ -183,7 +189,7 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
                                       "controller": ctrl, "kind": "fault", "case": asdict(c),
                                       "raw": raw, "cost": job_cost(raw, ctrl)})
                 for kind, variant in free:
-                    raw = with_rate(variant, rate, matrix.fault_free_duration)
+                    raw = at_rate(variant, rate, matrix.fault_free_duration)
                     eval_plan.append({"phase": "evaluation", "setup": s, "rate": rate,
                                       "controller": ctrl, "kind": kind, "case": None,
                                       "raw": raw, "cost": job_cost(raw, ctrl)})

@@ -2,6 +2,7 @@
 (:func:`run_job`), and the process pool that runs them, longest first (:func:`run_pool`)."""
 from __future__ import annotations
 
+import logging
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -59,7 +60,13 @@ def run_job(spec: dict) -> dict:
     """Run one closed loop (in a worker) and reduce it to the numbers the report needs;
     with ``spec["mcap"]`` (a path) also write the run there as MCAP, with our detector's
     residual and flag on the modules' topics (:mod:`mrr_sim_bridge.run_recording`)."""
-    scen = scenario_mod.from_dict(spec["raw"])
+    scenario_log = logging.getLogger(scenario_mod.__name__)
+    level = scenario_log.level
+    scenario_log.setLevel(logging.ERROR)   # a marginal-rate warning: once in the report
+    try:
+        scen = scenario_mod.from_dict(spec["raw"])
+    finally:
+        scenario_log.setLevel(level)
     auto = spec["controller"] == AUTO
     trace = baselines.simulate(scen, "ours" if auto else spec["controller"],
                                detectors=DETECTORS)
@@ -75,6 +82,7 @@ def run_job(spec: dict) -> dict:
     out = {k: spec[k] for k in ("phase", "setup", "rate", "controller", "kind", "case")}
     if spec.get("mcap"):
         out["mcap"] = Path(spec["mcap"]).name
+    out["warnings"] = len(scen.warnings)
     out["wall_time_s"] = trace.wall_time
     out["duration_s"] = scen.duration
     if spec["phase"] == "calibration":

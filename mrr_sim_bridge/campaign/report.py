@@ -2,8 +2,9 @@
 where ours is ahead) and the markdown of ``report.md``."""
 from __future__ import annotations
 
+from mrr_ftc_nodes.core.params import LAM_DT_MARGINAL, ControllerConfig
 from mrr_sim_bridge.campaign.jobs import AUTO
-from mrr_sim_bridge.campaign.matrix import DETECTORS, FULL, QUICK, TITLES, Matrix
+from mrr_sim_bridge.campaign.matrix import DETECTORS, FULL, QUICK, SETUPS, TITLES, Matrix
 
 OURS_AUTO = "ours, self-commissioned (threshold: auto)"
 OURS_CALIBRATED = "ours, calibrated threshold (paper's test)"
@@ -119,6 +120,27 @@ def findings(summary: list[dict], matrix: Matrix) -> tuple[list[str], list[str]]
     return loses, wins
 
 
+def sliding_slope_note(matrix: Matrix) -> str:
+    """Which lambda of eq. (20) each set-up ran at each rate, and what the schema said."""
+    paper = ControllerConfig().lam
+
+    def lam(setup: str, rate: float) -> float:
+        slope = SETUPS[setup].sliding_slope
+        return paper if slope is None else slope(rate)
+
+    cells = ["{} {}".format(s, ", ".join(f"{lam(s, r):g} 1/s at {r:g} Hz"
+                                         for r in matrix.rates)) for s in matrix.setups]
+    marginal = sorted({lam(s, r) / r for s in matrix.setups for r in matrix.rates
+                       if lam(s, r) / r > LAM_DT_MARGINAL})
+    note = ("Sliding-variable slope λ (eq. 20): " + "; ".join(cells) + ". The chains choose "
+            "it by the rate (`campaign/chains.py`: the 6-module chain breaks into a saturated "
+            "oscillation at λ·dt ≥ 0.175)")
+    if marginal:
+        note += (f"; λ·dt = {', '.join(f'{x:g}' for x in marginal)} is above the schema's "
+                 f"marginal limit {LAM_DT_MARGINAL:g} (warned), which the paper's set-ups hold")
+    return note + "."
+
+
 def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall: float,
                 sim_time: float, cpu: float, n_jobs: int, workers: int, plots: list[str],
                 sources: dict | None = None) -> str:
@@ -143,7 +165,7 @@ def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall:
              f"{', '.join(matrix.fault_free)} x {matrix.fault_free_repeats} of "
              f"{matrix.fault_free_duration:g} s; thresholds = {matrix.margin:g} x fault-free "
              f"max over {matrix.calibration_duration:g} s calibration runs, per set-up, rate "
-             f"and controller. Seed {matrix.seed}.", ""]
+             f"and controller. Seed {matrix.seed}.", "", sliding_slope_note(matrix), ""]
     lines += ["Methods: the detectors are compared on our controller's closed loop; the "
               "baseline controllers with our detector (recalibrated on their loop). RMS = "
               "median over faulted runs of the faulted joint's tracking RMS; latency over "

@@ -16,7 +16,9 @@ about 3 min on 2 cores; ``bench/bench_soak.py`` runs longer. At 100 Hz the paper
 slope lambda = 100 1/s gives lambda dt = 1: the loop then holds for minutes and breaks into a
 saturated oscillation at a stick-slip reversal (measured: after 484 s, offline and in ROS
 alike; at 1 kHz, 10 min stay within 0.2 mrad). The soak therefore runs with lambda = 50
-(``LOW_RATE_OVERRIDES``), which the 100 Hz thresholds were calibrated for.
+(``LOW_RATE_OVERRIDES``), which the 100 Hz thresholds were calibrated for; its lambda dt
+= 0.5 is above the schema's marginal limit (warned: a 6-module chain breaks there), and the
+3-module chain of the soak holds at it.
 """
 from __future__ import annotations
 

@@ -11,6 +11,7 @@ import math
 import pytest
 
 from mrr_sim_bridge import campaign
+from mrr_sim_bridge.campaign.report import sliding_slope_note
 from mrr_sim_bridge.tools import cli
 
 SMALL = campaign.Matrix(
@@ -121,3 +122,16 @@ def test_cli_parses_the_campaign_command():
     args = cli.build_parser().parse_args(["campaign", "--quick", "--out", "x"])
     assert args.func is cli.cmd_campaign and args.quick and args.out == "x"
     assert args.workers == 2
+
+
+def test_the_chains_take_lambda_by_rate_and_the_papers_set_ups_keep_it():
+    chain, sec5 = (campaign.base_raw(campaign.SETUPS[s]) for s in ("chain6", "sec5"))
+    slope = campaign.SETUPS["chain6"].sliding_slope
+    for rate, lam in ((1000.0, 100.0), (200.0, 20.0)):
+        raw = campaign.with_rate(chain, rate, 5.0, slope)
+        assert [m["controller"]["lam"] for m in raw["modules"]] == [lam] * 6
+        raw = campaign.with_rate(sec5, rate, 5.0, campaign.SETUPS["sec5"].sliding_slope)
+        assert all("lam" not in m.get("controller", {}) for m in raw["modules"])
+    note = sliding_slope_note(campaign.FULL)
+    assert "chain6 100 1/s at 1000 Hz, 20 1/s at 200 Hz" in note
+    assert "λ·dt = 0.5 is above the schema's marginal limit 0.125" in note

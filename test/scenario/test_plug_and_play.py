@@ -57,3 +57,15 @@ def test_fault_during_commissioning_is_flagged_by_k_hat_and_commissioning_restar
     # learned again on the faulted actuator: armed 8 s of motion after the flag, not before
     assert not cores[1].detector.commissioning
     assert not cores[0].detector.commissioning
+
+
+def test_six_module_chain_at_200_hz_holds_with_lambda_chosen_by_rate():
+    # with the paper's lambda = 100 1/s (lambda dt = 0.5) this chain breaks into a saturated
+    # oscillation of every joint about 4.4 s into the run (chains.py); the slope chosen by the
+    # rate keeps it tracking, and no module raises a flag
+    raw = chain_raw(6, duration=20.0, control_rate=200.0, seed=3)
+    assert {m["controller"]["lam"] for m in raw["modules"]} == {20.0}
+    metrics, _ = run(raw)
+    for name in (m["name"] for m in raw["modules"]):
+        assert metrics[name]["detections_s"] == [], name
+        assert metrics[name]["max_abs_tracking_error_rad"] < 5e-3, name   # lambda 100: > 0.1

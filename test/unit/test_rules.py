@@ -20,11 +20,12 @@ def lam(value):
 
 
 @pytest.mark.parametrize("lam_value, rate, warned", [
-    (100.0, 1000.0, False), (100.0, 200.0, False),     # lambda dt = 0.1, 0.5: fine
-    (50.0, 100.0, False),                               # the soak's setting, 0.5
-    (60.0, 100.0, True), (99.0, 100.0, True),           # marginal
+    (100.0, 1000.0, False), (20.0, 200.0, False),      # lambda dt = 0.1: fine
+    (25.0, 200.0, False), (12.5, 100.0, False),         # 0.125, the limit: fine
+    (100.0, 200.0, True), (50.0, 100.0, True),          # 0.5: marginal (6-module chain)
+    (36.0, 200.0, True), (99.0, 100.0, True),           # 0.18, 0.99: marginal
 ], ids=str)
-def test_lambda_dt_below_one_is_accepted_and_above_a_half_warned(lam_value, rate, warned):
+def test_lambda_dt_below_one_is_accepted_and_above_an_eighth_warned(lam_value, rate, warned):
     warnings = check_rates(lam(lam_value), rate)
     assert bool(warnings) == warned
     if warned:
@@ -43,8 +44,8 @@ def test_lambda_dt_at_or_above_one_is_refused_with_the_limit(lam_value, rate):
     assert f"lower lam below {rate:g} 1/s" in message
 
 
-def observer(**changes):      # lambda dt small at 50 Hz: only the observer rule applies
-    return build_module_config({"observer": changes, "controller": {"lam": 10.0}})
+def observer(**changes):      # lambda dt 0.1 at 50 Hz: only the observer rule applies
+    return build_module_config({"observer": changes, "controller": {"lam": 5.0}})
 
 
 def test_observer_sub_step_rule_refuses_two_and_warns_above_one():
@@ -84,7 +85,7 @@ def test_a_scenario_at_100_hz_with_the_papers_lambda_is_refused():
     with pytest.raises(ConfigError, match=r"modules\[0\]\.controller\.lam \* \(1/control_rate"
                                           r"\) = 1\.0 must be < 1"):
         scenario.from_dict(raw_at(100))
-    assert scenario.from_dict(raw_at(100, lam=50.0)).warnings == ()
+    assert scenario.from_dict(raw_at(100, lam=12.5)).warnings == ()
 
 
 def test_a_marginal_scenario_loads_with_its_warnings(caplog):
