@@ -20,14 +20,18 @@ them at all):
   the module's policy (zero command) applies before the controller acts on the wrong
   position;
 * *torque-sensor step*: a one-sample jump :math:`J` of :math:`\tau_s` (against the previous
-  increment) significant against the noise of ``d`` (below) and of :math:`\tau_s`, that
+  increment) of at least 6 standard deviations of that increment's noise, and whose share
+  of the torque balance, :math:`\eta J/\gamma`, is at least 6 standard deviations of the
+  test's statistic below (the change of the mean of ``d`` across the window, its noise
+  learned from its own fault-free values), that
   starts the change (the increment before it within ``STEP_ISOLATION`` :math:`|J|` of the
   ones before that: a physical torque change reaches the sensor through the link's
   compliance over several samples, and a neighbour braking or its braked joint coming to
   rest moves ``d`` through the rotor coupling much like a sensor step would), followed
-  over ``step_window`` by a change of the torque balance :math:`\Delta d \approx -J/\gamma`
+  over ``step_window`` by a change of the torque balance :math:`\Delta d \approx -\eta J/\gamma`
   (ratio within ``sensor_ratio`` .. ``2 - sensor_ratio``), the same in the first and the
-  second half of that window (within ``1 - sensor_ratio``): a gain or offset step. A real
+  second half of that window (within ``1 - sensor_ratio``, plus the halves' noise): a gain
+  or offset step. A real
   load step (a payload) moves :math:`\tau_s` and the acceleration together and leaves ``d``
   unchanged; an actuator step moves ``d`` by :math:`1/\rho` times the sensor's jump. A
   neighbour braking jolts the link torque faster than the drive's differenced velocity
@@ -49,13 +53,17 @@ the nominal model as the torque-balance mismatch
 (motor side, :math:`\ddot q` the mean acceleration of the period). Before a fault ``d`` is the
 model error, smooth in time. An actuator change :math:`K_\tau: 1 \to K` adds
 :math:`\Delta d = (1-K)\tau_c`, and the link feels only its share of the lost torque: the
-sensor jumps by :math:`\Delta\tau_s/\gamma = -\rho\,\Delta d` with
+sensor jumps by :math:`\eta\Delta\tau_s/\gamma = -\rho\,\Delta d` with
 :math:`\rho = I_L/(I_m\gamma^2 + I_L) < 1` (link inertia against the whole). A torque-sensor
-gain or offset step moves the sensor alone: :math:`\Delta d = -\Delta\tau_s/\gamma`, the
-ratio is exactly 1. So the ratio :math:`r = |\Delta\tau_s/\gamma| / |\Delta d|` of the
+gain or offset step moves the sensor alone: :math:`\Delta d = -\eta\Delta\tau_s/\gamma`, the
+ratio is exactly 1. So the ratio :math:`r = |\eta\Delta\tau_s/\gamma| / |\Delta d|` of the
 largest one-sample sensor jump in the ``window`` before the detection to the change of ``d``
 across it names the torque sensor at ``r >= sensor_ratio``, the actuator at
-``r <= actuator_ratio``, and ``unknown`` between.
+``r <= actuator_ratio``, and ``unknown`` between. A largest jump below 6 standard deviations
+of the sensor's increment noise names the actuator: the sensor did not step, and a detection
+later than the window after an actuator onset (``threshold: auto`` at 37 and 70 ms in
+Section V) finds only noise there, whose ratio to the little change of ``d`` left read as the
+sensor's.
 
 **What is not locally separable, said plainly.** The test above needs a *step*: a slow gain
 drift and a slow actuator degradation give the same ``d`` when the load is proportional to
@@ -80,6 +88,9 @@ CLASSES = (ACTUATOR, TORQUE_SENSOR, ENCODER, UNKNOWN)
 SENSOR_CLASSES = (TORQUE_SENSOR, ENCODER)
 # the increment of tau_s just before a sensor step's stays within this share of the jump
 STEP_ISOLATION = 0.25
+# values of the step statistic learned before its noise is trusted (a tenth of a second of
+# one-way motion at 1 kHz)
+MIN_CHANGES = 100
 
 
 class FaultIsolator:
@@ -89,14 +100,25 @@ class FaultIsolator:
         self.config = config
         self.nominal = nominal
         self._m = nominal.rotor_inertia * nominal.gear_ratio
+        # a sensor reading's share of the torque balance d (motor side), eq. (8): eta/gamma
+        self._kappa = nominal.sensor_gain / nominal.gear_ratio
         self._n = max(4, math.ceil(config.window / control_period) + 1)
         self._hist: deque[tuple[float, float]] = deque(maxlen=self._n)   # (tau_s, d)
         self._ns = max(4, math.ceil(config.step_window / control_period))
         self._steps: deque[tuple] = deque(maxlen=2 * self._ns + 2)   # (dtau, d, qdot)
         self._moving = [0, 0]         # samples of _steps with qdot > and < moving_velocity
-        self._var_d = math.nan        # EWMA of (d_k - d_k-1)^2
         self._var_j = math.nan        # EWMA of the second difference of tau_s, squared
         self._ewma = 1.0 - math.exp(-control_period / 1.0)
+        # The noise of the step test's statistic itself, the change of the mean of d across
+        # the window: d's per-sample noise is mostly the differenced velocity's, which
+        # telescopes in a mean, so a white-noise estimate from d's increments overstated it
+        # 5x in Section VI (0.0078 against 0.0015 N m measured). It is learned from the
+        # statistic's own fault-free values, each fed only once it is older than the window
+        # (a step under judgement never inflates the noise it is judged against).
+        self._var_change = math.nan   # running mean, then EWMA, of (after - before)^2
+        self._fed = 0
+        self._pending: deque[tuple[int, float]] = deque()   # (sample number, change)
+        self._sample = 0
         self._prev: tuple[float, float, float] | None = None             # q, qdot, tau_s
         self._same_tau = 0
         self._same_enc = 0
@@ -160,14 +182,13 @@ class FaultIsolator:
         """The torque-sensor step test on the sample ``step_window`` ago (see above); not
         across a velocity reversal or a stop (sticking friction moves tau_s and d alike)."""
         st = self._steps
+        self._sample += 1
         if st:
-            a = self._ewma
-            dd, dj = d - st[-1][1], dtau - st[-1][0]
-            if math.isnan(self._var_d):
-                self._var_d, self._var_j = dd * dd, dj * dj
+            dj = dtau - st[-1][0]
+            if math.isnan(self._var_j):
+                self._var_j = dj * dj
             else:
-                self._var_d += a * (dd * dd - self._var_d)
-                self._var_j += a * (dj * dj - self._var_j)
+                self._var_j += self._ewma * (dj * dj - self._var_j)
         v, moving = self.config.moving_velocity, self._moving
         if len(st) == st.maxlen:                  # the oldest sample leaves the window
             old = st[0][2]
@@ -182,12 +203,15 @@ class FaultIsolator:
         if not (moving[0] == len(st) or moving[1] == len(st)):    # all one way, moving
             return ""
         k = ns + 1                              # the candidate jump sample
-        jump = st[k][0] - st[k - 1][0]
-        gamma = self.nominal.gear_ratio
-        sig_d = math.sqrt(0.5 * self._var_d / ns)        # std of a mean of ns samples of d
-        if abs(jump) < 8.0 * math.sqrt(self._var_j) or abs(jump) / gamma < 6.0 * sig_d:
-            return ""
         pts = list(st)
+        before = sum(x[1] for x in pts[1:k]) / (k - 1)
+        after = sum(x[1] for x in pts[k:]) / (len(pts) - k)
+        noise = self._change_noise(after - before)
+        jump = st[k][0] - st[k - 1][0]
+        kappa = self._kappa
+        if (math.isnan(noise) or abs(jump) < 6.0 * math.sqrt(self._var_j)
+                or abs(jump) * kappa < 6.0 * noise):
+            return ""
         # The jump must start the change: a real change of the link torque (a neighbour
         # braking, or its braked joint coming to rest, which moves d alike through the rotor
         # coupling) reaches the sensor through the link's compliance over several samples,
@@ -197,22 +221,36 @@ class FaultIsolator:
         lead = sorted(x[0] for x in pts[max(1, k - 6):k - 1])
         if abs(pts[k - 1][0] - lead[len(lead) // 2]) > STEP_ISOLATION * abs(jump):
             return ""
-        before = sum(x[1] for x in pts[1:k]) / (k - 1)
-        after = sum(x[1] for x in pts[k:]) / (len(pts) - k)
-        ratio = -(after - before) / (jump / gamma)
+        ratio = -(after - before) / (jump * kappa)
         lo = self.config.sensor_ratio
         if not lo <= ratio <= 2.0 - lo:
             return ""
         # A sensor step shifts d by a constant from the jump on; a real torque step through
         # the coupling (a neighbour braking) shifts it only while the measured acceleration
-        # lags the load, so the two halves after the jump disagree.
+        # lags the load, so the two halves after the jump disagree. The halves' own noise is
+        # allowed for (about twice the whole window's: a step near the noise, as a
+        # Section VI offset of 1 N m, differs by that much between them).
         h = (len(pts) - k) // 2
-        early = -(sum(x[1] for x in pts[k:k + h]) / h - before) / (jump / gamma)
-        late = -(sum(x[1] for x in pts[k + h:]) / (len(pts) - k - h) - before) / (jump / gamma)
-        if abs(early - late) > 1.0 - lo:
+        early = -(sum(x[1] for x in pts[k:k + h]) / h - before) / (jump * kappa)
+        late = -(sum(x[1] for x in pts[k + h:]) / (len(pts) - k - h) - before) / (jump * kappa)
+        if abs(early - late) > 1.0 - lo + 3.0 * 2.0 * noise / abs(jump * kappa):
             return ""
-        return (f"torque sensor stepped by {jump:.3g} N m, torque balance by "
-                f"{after - before:.3g} N m (motor side), ratio {ratio:.2f}")
+        return (f"torque sensor stepped by {jump:.3g} (its unit; {jump * kappa:.3g} N m motor "
+                f"side), torque balance by {after - before:.3g} N m, ratio {ratio:.2f}")
+
+    def _change_noise(self, change: float) -> float:
+        """Feed the step statistic of this sample; return its fault-free std learned from
+        the samples older than the window (NaN until ``MIN_CHANGES`` were learned)."""
+        pending = self._pending
+        pending.append((self._sample, change))
+        oldest = self._sample - self._ns - 1
+        while pending and pending[0][0] <= oldest:
+            c = pending.popleft()[1]
+            self._fed += 1
+            w = max(self._ewma, 1.0 / self._fed)    # a running mean first, then the EWMA
+            var = 0.0 if self._fed == 1 else self._var_change
+            self._var_change = var + w * (c * c - var)
+        return math.sqrt(self._var_change) if self._fed >= MIN_CHANGES else math.nan
 
     def _clear_steps(self) -> None:
         self._steps.clear()
@@ -231,11 +269,11 @@ class FaultIsolator:
         if len(hist) < 4:
             self.evidence = "too little history before the detection"
             return UNKNOWN
-        gamma = self.nominal.gear_ratio
         steps = [hist[k][0] - hist[k - 1][0] for k in range(1, len(hist))]
         typical = sorted(steps)[len(steps) // 2]
         k = max(range(len(steps)), key=lambda i: abs(steps[i] - typical)) + 1
-        jump = (steps[k - 1] - typical) / gamma
+        reading = steps[k - 1] - typical                 # in the sensor's unit
+        jump = reading * self._kappa                     # its share of d, motor side
         before = [h[1] for h in hist[max(0, k - 3):k]]
         after = [h[1] for h in hist[k:]]
         change = sum(after) / len(after) - sum(before) / len(before)
@@ -243,9 +281,16 @@ class FaultIsolator:
             self.evidence = "no change of the torque balance"
             return UNKNOWN
         ratio = abs(jump) / abs(change)
-        self.evidence = (f"onset sensor jump {jump * gamma:.3g} N m, torque-balance change "
-                         f"{change:.3g} N m (motor side), ratio {ratio:.2f}")
+        self.evidence = (f"onset sensor jump {reading:.3g} (its unit; {jump:.3g} N m motor "
+                         f"side), torque-balance change {change:.3g} N m, ratio {ratio:.2f}")
         cfg = self.config
+        significant = 6.0 * math.sqrt(self._var_j) if not math.isnan(self._var_j) else 0.0
+        if abs(reading) < significant:
+            # no sensor jump above its noise in the window: a detection later than the
+            # window after an actuator onset finds only noise there, which against the
+            # small change of d that is left read as a sensor's ratio
+            self.evidence += f"; no jump above the sensor's noise ({significant:.3g})"
+            return ACTUATOR
         if ratio >= cfg.sensor_ratio:
             return TORQUE_SENSOR
         if ratio <= cfg.actuator_ratio:

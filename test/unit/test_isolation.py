@@ -82,6 +82,33 @@ def test_each_fault_is_detected_and_named(event, module, expected):
             "k_hat_valid"] == "false"
 
 
+def sec6(events, duration):
+    raw = copy.deepcopy(scenario.load_raw(resolve_config("paper_sec6")))
+    raw["duration"], raw["events"] = duration, events
+    return scenario.from_dict(raw)
+
+
+@pytest.mark.parametrize(("onset", "event"), [
+    (2.0, {"torque_sensor_offset": 1.0}), (3.0, {"torque_sensor_offset": 1.0}),
+    (2.5, {"torque_sensor_gain": 115.0}),            # 1.25 x the sensor's 92
+])
+def test_a_section_vi_sensor_step_near_the_noise_is_detected_and_named(onset, event):
+    # Section VI's sensor reads in its own unit (eta = 90.9): a 1 N m offset moves the
+    # reading by 0.011 and the torque balance by 0.01 N m (motor side), below the white-noise
+    # estimate of the test's statistic and 7 times its measured noise
+    res = runner.run(sec6([{"t": onset, "module": "m1", **event}], onset + 0.3), plots=False)
+    m = res.metrics["m1"]
+    assert m["fault_onset_kinds"] == ["torque_sensor"]
+    assert len(m["detections_s"]) == 1 and m["detections_s"][0] - onset <= 0.1
+    assert m["detection_classes"] == ["torque_sensor"]
+
+
+def test_a_section_vi_actuator_fault_is_still_named_actuator():
+    res = runner.run(sec6([{"t": 3.0, "module": "m1", "actuator_effectiveness": 0.5}], 3.5),
+                     plots=False)
+    assert res.metrics["m1"]["detection_classes"] == ["actuator"]
+
+
 def test_no_sensor_signature_in_a_fault_free_run_with_a_payload_step():
     s = sec5([{"t": 0.8, "payload_mass": 3.0}], 2.0)
     res = runner.run(s, plots=False)
