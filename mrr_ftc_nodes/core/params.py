@@ -320,9 +320,10 @@ def json_schema() -> dict[str, Any]:
 
 # --- rules over the control rate and several settings ------------------------------------
 LAM_DT_LIMIT = 1.0        # refused at or above: the sliding-variable update is unstable
-# warned above: the 6-module chain (campaign/chains.py) at 200 Hz broke into a saturated
-# oscillation within 5 s at lambda dt = 0.175 ... 0.5 and held at 0.1 and 0.125, where the
-# paper's two set-ups hold at 0.5 (a longer chain loads the base modules' loops more)
+# warned above: the 6-module chain (campaign/chains.py) at 200 Hz with a 1 kg payload broke
+# into a saturated oscillation within 5 s at lambda dt = 0.175 ... 0.5 and held at 0.1 and
+# 0.125 (heavier payloads need the kappa adaptation slower too), where the paper's two
+# set-ups hold at 0.5
 LAM_DT_MARGINAL = 0.125
 OBSERVER_STEP_LIMIT = 2.0     # refused at or above: explicit Euler of the error diverges
 OBSERVER_STEP_MARGINAL = 1.0  # warned above: the error changes sign at every sub-step

@@ -29,9 +29,10 @@ control rate, 1 kHz and 200 Hz; per controller ours / pd / pid / computed_torque
    sensor's offset ramps to a random +-value in ``offset_range``, as 50 ms steps),
    ``noise`` (torque-sensor noise x5 and half the encoder resolution).
 
-The reconfigured chains (``chain2/4/6``) take lambda of eq. (20) by the rate
-(:attr:`.matrix.Setup.sliding_slope`, :func:`.chains.sliding_slope`); the paper's set-ups
-keep the paper's lambda at every rate. The report says which ran where.
+The reconfigured chains (``chain2/4/6``) take lambda of eq. (20) and the kappa entry's
+adaptation rate of eq. (22) by the rate (:attr:`.matrix.Setup.gains_for_rate`,
+:func:`.chains.gains_for_rate`); the paper's set-ups keep the paper's settings at every rate.
+The report says which ran where.
 
 The onsets, payloads, drifts and noise seeds are drawn once per case from ``seed`` and
 shared by all controllers and rates (paired comparison). The detectors are passive, so all
@@ -142,7 +143,7 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
     seed = 1000
     for s in matrix.setups:
         setup, base = SETUPS[s], bases[s]
-        at_rate = functools.partial(with_rate, sliding_slope=setup.sliding_slope)
+        at_rate = functools.partial(with_rate, gains_for_rate=setup.gains_for_rate)
         cal_variants = calibration.variants(
             at_rate(base, matrix.rates[0], matrix.calibration_duration),
             seeds=matrix.calibration_seeds,

@@ -8,27 +8,34 @@ tip module by position, a link whose mass falls from 4 kg at the base to 1.5 kg 
 torque-sensor noise and encoder, a 1 kg tip payload and the trajectory
 ``0.6 sin t - 0.3 sin 2t`` shifted by 0.2 rad per joint (period 2 pi, as Section V).
 
-The sliding-variable slope is chosen by the control rate, :func:`sliding_slope`:
-lambda = min(100 1/s, ``LAM_DT`` x rate), the paper's lambda dt at 1 kHz. Measured
-with the paper's lambda at 200 Hz (lambda dt = 0.5, which the paper's two set-ups hold),
-the 6-module chain broke into a saturated oscillation of every joint about 4.4 s into the
-run, and still at lambda = 35 and 50 (0.175, 0.25); at 20 and 25 it held 30 s within
-0.25 mrad RMS, with payloads of 0, 1 and 3 kg. The oscillation needs the adaptation: with
-the estimate frozen, or its kappa entry alone, the chain held at lambda = 100 too.
+Two controller settings are chosen by the control rate, :func:`gains_for_rate`: the
+sliding-variable slope lambda = min(100 1/s, ``LAM_DT`` x rate) (the paper's lambda dt at
+1 kHz) and the adaptation rate of the kappa entry of eq. (22), scaled by min(1, rate / 1 kHz)
+(its per-step update, dt x rate x tau_s x q_r, then stays as at 1 kHz). At 200 Hz the 6-module
+chain broke into a saturated oscillation of every joint about 4 s into the run with the
+paper's lambda (lambda dt = 0.5, which the paper's two set-ups hold) and a 1 kg payload, and
+still at lambda = 35 and 50; lambda = 20 held it at 0 and 1 kg but not at 3 or 4 kg (nor did
+10 or 15); with the kappa entry's adaptation frozen or 5x slower it held at 4 kg, at lambda =
+20, and with lambda = 100 only at 1 kg. So both are scaled.
 """
 from __future__ import annotations
 
 import math
 
+from mrr_ftc_nodes.core.params import ControllerConfig
+
 ROTORS = {"base": 0.4, "middle": 0.2, "tip": 0.1}     # kg m^2, Section V's m1, m2, m3
 PERIOD = 2.0 * math.pi                                  # of the trajectory [s]
-PAPER_LAM = 100.0                                       # 1/s, eq. (20)
 LAM_DT = 0.1                                            # the paper's lambda dt at 1 kHz
+KAPPA = 4                                               # kappa's entry in theta, eq. (11)
 
 
-def sliding_slope(control_rate: float) -> float:
-    """lambda of eq. (20) for a chain at this control rate [1/s]."""
-    return min(PAPER_LAM, LAM_DT * control_rate)
+def gains_for_rate(control_rate: float) -> dict:
+    """The controller settings of a chain module chosen for this control rate [Hz]."""
+    paper = ControllerConfig()
+    rates = list(paper.adaptation_rates)
+    rates[KAPPA] *= min(1.0, control_rate / 1000.0)
+    return {"lam": min(paper.lam, LAM_DT * control_rate), "adaptation_rates": rates}
 
 
 def position(i: int, n: int) -> str:
@@ -54,7 +61,7 @@ def chain_raw(n: int, *, name: str | None = None, duration: float = 30.0,
             "encoder": {"counts_per_rev": 1048576, "velocity_filter_hz": 200.0},
             "trajectory": {"type": "sines", "offset": 0.2 * i,
                            "terms": [[0.6, 1.0], [-0.3, 2.0]]},
-            "controller": {"lam": sliding_slope(control_rate)},
+            "controller": gains_for_rate(control_rate),
             "nominal": {"rotor_inertia": rotor, "gear_ratio": 10, "viscous": 1.2,
                         "coulomb": 1.0, "static": 0.8, "stribeck": 80.0},
         })

@@ -40,12 +40,12 @@ class Setup:
     sensor_offset_range: tuple[float, float] = (15.0, 40.0)   # |offset step| [N m]
     encoder_offset_range: tuple[float, float] = (0.002, 0.02)  # |encoder offset jump| [rad]
     noise_burst: float = 5.0            # std of a torque-sensor noise burst [N m]
-    sliding_slope: Callable[[float], float] | None = None   # lambda by rate; None: as given
+    gains_for_rate: Callable[[float], dict] | None = None   # controller settings by rate
 
 
 def _chain(n: int) -> Setup:
     return Setup(f"chain{n}", (1.0, 2.0), (0.5, 3.0), (1.0, 4.0), (3.0, 12.0), chains.PERIOD,
-                 lambda: chains.chain_raw(n), ("ours",), sliding_slope=chains.sliding_slope)
+                 lambda: chains.chain_raw(n), ("ours",), gains_for_rate=chains.gains_for_rate)
 
 
 SETUPS = {
@@ -151,15 +151,15 @@ def base_raw(setup: Setup) -> dict:
 
 
 def with_rate(raw: dict, rate: float, duration: float,
-              sliding_slope: Callable[[float], float] | None = None) -> dict:
-    """The scenario at this control rate and duration; with ``sliding_slope``, every
-    module's lambda chosen for the rate (:attr:`Setup.sliding_slope`)."""
+              gains_for_rate: Callable[[float], dict] | None = None) -> dict:
+    """The scenario at this control rate and duration; with ``gains_for_rate``, every
+    module's controller settings chosen for the rate (:attr:`Setup.gains_for_rate`)."""
     out = copy.deepcopy(raw)
     out["control_rate"] = float(rate)
     out["duration"] = float(duration)
-    if sliding_slope is not None:
+    if gains_for_rate is not None:
         for m in out["modules"]:
-            m.setdefault("controller", {})["lam"] = sliding_slope(float(rate))
+            m.setdefault("controller", {}).update(gains_for_rate(float(rate)))
     return out
 
 

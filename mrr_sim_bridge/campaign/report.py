@@ -120,21 +120,23 @@ def findings(summary: list[dict], matrix: Matrix) -> tuple[list[str], list[str]]
     return loses, wins
 
 
-def sliding_slope_note(matrix: Matrix) -> str:
-    """Which lambda of eq. (20) each set-up ran at each rate, and what the schema said."""
-    paper = ControllerConfig().lam
+def gains_note(matrix: Matrix) -> str:
+    """Which lambda of eq. (20) and kappa adaptation rate of eq. (22) each set-up ran at each
+    rate, and what the schema said of lambda."""
+    paper = ControllerConfig()
 
-    def lam(setup: str, rate: float) -> float:
-        slope = SETUPS[setup].sliding_slope
-        return paper if slope is None else slope(rate)
+    def gains(setup: str, rate: float) -> tuple[float, float]:
+        by_rate = SETUPS[setup].gains_for_rate
+        g = by_rate(rate) if by_rate is not None else {}
+        return (g.get("lam", paper.lam), g.get("adaptation_rates", paper.adaptation_rates)[4])
 
-    cells = ["{} {}".format(s, ", ".join(f"{lam(s, r):g} 1/s at {r:g} Hz"
-                                         for r in matrix.rates)) for s in matrix.setups]
-    marginal = sorted({lam(s, r) / r for s in matrix.setups for r in matrix.rates
-                       if lam(s, r) / r > LAM_DT_MARGINAL})
-    note = ("Sliding-variable slope λ (eq. 20): " + "; ".join(cells) + ". The chains choose "
-            "it by the rate (`campaign/chains.py`: the 6-module chain breaks into a saturated "
-            "oscillation at λ·dt ≥ 0.175)")
+    cells = ["{} {}".format(s, ", ".join("λ {:g} 1/s, κ rate {:g} at {:g} Hz".format(
+        *gains(s, r), r) for r in matrix.rates)) for s in matrix.setups]
+    marginal = sorted({gains(s, r)[0] / r for s in matrix.setups for r in matrix.rates
+                       if gains(s, r)[0] / r > LAM_DT_MARGINAL})
+    note = ("Controller settings by rate (eqs. 20, 22): " + "; ".join(cells) + ". The chains "
+            "choose them by the rate (`campaign/chains.py`: the 6-module chain breaks into a "
+            "saturated oscillation at 200 Hz with the paper's)")
     if marginal:
         note += (f"; λ·dt = {', '.join(f'{x:g}' for x in marginal)} is above the schema's "
                  f"marginal limit {LAM_DT_MARGINAL:g} (warned), which the paper's set-ups hold")
@@ -165,7 +167,7 @@ def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall:
              f"{', '.join(matrix.fault_free)} x {matrix.fault_free_repeats} of "
              f"{matrix.fault_free_duration:g} s; thresholds = {matrix.margin:g} x fault-free "
              f"max over {matrix.calibration_duration:g} s calibration runs, per set-up, rate "
-             f"and controller. Seed {matrix.seed}.", "", sliding_slope_note(matrix), ""]
+             f"and controller. Seed {matrix.seed}.", "", gains_note(matrix), ""]
     lines += ["Methods: the detectors are compared on our controller's closed loop; the "
               "baseline controllers with our detector (recalibrated on their loop). RMS = "
               "median over faulted runs of the faulted joint's tracking RMS; latency over "

@@ -11,7 +11,7 @@ import math
 import pytest
 
 from mrr_sim_bridge import campaign
-from mrr_sim_bridge.campaign.report import sliding_slope_note
+from mrr_sim_bridge.campaign.report import gains_note
 from mrr_sim_bridge.tools import cli
 
 SMALL = campaign.Matrix(
@@ -124,14 +124,16 @@ def test_cli_parses_the_campaign_command():
     assert args.workers == 2
 
 
-def test_the_chains_take_lambda_by_rate_and_the_papers_set_ups_keep_it():
+def test_the_chains_take_their_gains_by_rate_and_the_papers_set_ups_keep_them():
     chain, sec5 = (campaign.base_raw(campaign.SETUPS[s]) for s in ("chain6", "sec5"))
-    slope = campaign.SETUPS["chain6"].sliding_slope
-    for rate, lam in ((1000.0, 100.0), (200.0, 20.0)):
-        raw = campaign.with_rate(chain, rate, 5.0, slope)
-        assert [m["controller"]["lam"] for m in raw["modules"]] == [lam] * 6
-        raw = campaign.with_rate(sec5, rate, 5.0, campaign.SETUPS["sec5"].sliding_slope)
+    by_rate = campaign.SETUPS["chain6"].gains_for_rate
+    for rate, lam, kappa_rate in ((1000.0, 100.0, 0.05), (200.0, 20.0, 0.01)):
+        raw = campaign.with_rate(chain, rate, 5.0, by_rate)
+        assert {m["controller"]["lam"] for m in raw["modules"]} == {lam}
+        assert [m["controller"]["adaptation_rates"][4] for m in raw["modules"]] == \
+            [pytest.approx(kappa_rate)] * 6
+        raw = campaign.with_rate(sec5, rate, 5.0, campaign.SETUPS["sec5"].gains_for_rate)
         assert all("lam" not in m.get("controller", {}) for m in raw["modules"])
-    note = sliding_slope_note(campaign.FULL)
-    assert "chain6 100 1/s at 1000 Hz, 20 1/s at 200 Hz" in note
+    note = gains_note(campaign.FULL)
+    assert "chain6 λ 100 1/s, κ rate 0.05 at 1000 Hz, λ 20 1/s, κ rate 0.01 at 200 Hz" in note
     assert "λ·dt = 0.5 is above the schema's marginal limit 0.125" in note

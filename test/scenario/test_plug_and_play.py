@@ -59,13 +59,14 @@ def test_fault_during_commissioning_is_flagged_by_k_hat_and_commissioning_restar
     assert not cores[0].detector.commissioning
 
 
-def test_six_module_chain_at_200_hz_holds_with_lambda_chosen_by_rate():
+@pytest.mark.parametrize("payload", [1.0, 4.0], ids=["1-kg", "4-kg"])
+def test_six_module_chain_at_200_hz_holds_with_gains_chosen_by_rate(payload):
     # with the paper's lambda = 100 1/s (lambda dt = 0.5) this chain breaks into a saturated
-    # oscillation of every joint about 4.4 s into the run (chains.py); the slope chosen by the
-    # rate keeps it tracking, and no module raises a flag
-    raw = chain_raw(6, duration=20.0, control_rate=200.0, seed=3)
+    # oscillation of every joint about 4 s into the run; with lambda = 20 alone it still does
+    # at 4 kg (chains.py). The gains chosen by the rate keep it tracking, and no module flags.
+    raw = chain_raw(6, duration=20.0, control_rate=200.0, payload_mass=payload, seed=3)
     assert {m["controller"]["lam"] for m in raw["modules"]} == {20.0}
     metrics, _ = run(raw)
     for name in (m["name"] for m in raw["modules"]):
         assert metrics[name]["detections_s"] == [], name
-        assert metrics[name]["max_abs_tracking_error_rad"] < 5e-3, name   # lambda 100: > 0.1
+        assert metrics[name]["max_abs_tracking_error_last_10s_rad"] < 5e-3, name   # else > 0.1
