@@ -10,13 +10,14 @@ torque-sensor noise and encoder, a 1 kg tip payload and the trajectory
 
 Two controller settings are chosen by the control rate, :func:`gains_for_rate`: the
 sliding-variable slope lambda = min(100 1/s, ``LAM_DT`` x rate) (the paper's lambda dt at
-1 kHz) and the adaptation rate of the kappa entry of eq. (22), scaled by min(1, rate / 1 kHz)
-(its per-step update, dt x rate x tau_s x q_r, then stays as at 1 kHz). At 200 Hz the 6-module
-chain broke into a saturated oscillation of every joint about 4 s into the run with the
-paper's lambda (lambda dt = 0.5, which the paper's two set-ups hold) and a 1 kg payload, and
-still at lambda = 35 and 50; lambda = 20 held it at 0 and 1 kg but not at 3 or 4 kg (nor did
-10 or 15); with the kappa entry's adaptation frozen or 5x slower it held at 4 kg, at lambda =
-20, and with lambda = 100 only at 1 kg. So both are scaled.
+1 kHz) and the adaptation rate gamma_kappa of the kappa entry of eq. (22), scaled by
+min(1, rate / 1 kHz) (the per-step update dt gamma_kappa tau_s q_r then has the gain
+dt gamma_kappa it has at 1 kHz). At 200 Hz the 6-module chain broke into a saturated
+oscillation of every joint about 4 s into the run with the paper's lambda (lambda dt = 0.5,
+which the paper's two set-ups hold) and a 1 kg payload, and still at lambda = 35 and 50;
+lambda = 20 held it at 0 and 1 kg but not at 3 or 4 kg (nor did 10 or 15). With the kappa
+entry's adaptation frozen it held at 4 kg at lambda = 20 and 100; 5x slower, at 4 kg at
+lambda = 20, but at lambda = 100 only at 1 kg. So both are scaled.
 """
 from __future__ import annotations
 
