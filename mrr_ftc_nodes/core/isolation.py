@@ -88,6 +88,9 @@ CLASSES = (ACTUATOR, TORQUE_SENSOR, ENCODER, UNKNOWN)
 SENSOR_CLASSES = (TORQUE_SENSOR, ENCODER)
 # the increment of tau_s just before a sensor step's stays within this share of the jump
 STEP_ISOLATION = 0.25
+# a sensor jump counts (step test and onset ratio) from this many standard deviations of the
+# noise of tau_s's increment
+JUMP_SIGMAS = 6.0
 # values of the step statistic learned before its noise is trusted (a tenth of a second of
 # one-way motion at 1 kHz)
 MIN_CHANGES = 100
@@ -209,7 +212,7 @@ class FaultIsolator:
         noise = self._change_noise(after - before)
         jump = st[k][0] - st[k - 1][0]
         kappa = self._kappa
-        if (math.isnan(noise) or abs(jump) < 6.0 * math.sqrt(self._var_j)
+        if (math.isnan(noise) or abs(jump) < JUMP_SIGMAS * math.sqrt(self._var_j)
                 or abs(jump) * kappa < 6.0 * noise):
             return ""
         # The jump must start the change: a real change of the link torque (a neighbour
@@ -284,7 +287,8 @@ class FaultIsolator:
         self.evidence = (f"onset sensor jump {reading:.3g} (its unit; {jump:.3g} N m motor "
                          f"side), torque-balance change {change:.3g} N m, ratio {ratio:.2f}")
         cfg = self.config
-        significant = 6.0 * math.sqrt(self._var_j) if not math.isnan(self._var_j) else 0.0
+        significant = (JUMP_SIGMAS * math.sqrt(self._var_j) if not math.isnan(self._var_j)
+                       else 0.0)
         if abs(reading) < significant:
             # no sensor jump above its noise in the window: a detection later than the
             # window after an actuator onset finds only noise there, which against the

@@ -82,7 +82,6 @@ def run_job(spec: dict) -> dict:
     out = {k: spec[k] for k in ("phase", "setup", "rate", "controller", "kind", "case")}
     if spec.get("mcap"):
         out["mcap"] = Path(spec["mcap"]).name
-    out["warnings"] = len(scen.warnings)
     out["wall_time_s"] = trace.wall_time
     out["duration_s"] = scen.duration
     if spec["phase"] == "calibration":

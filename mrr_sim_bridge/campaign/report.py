@@ -3,6 +3,7 @@ where ours is ahead) and the markdown of ``report.md``."""
 from __future__ import annotations
 
 from mrr_ftc_nodes.core.params import LAM_DT_MARGINAL, ControllerConfig
+from mrr_sim_bridge.campaign import chains
 from mrr_sim_bridge.campaign.jobs import AUTO
 from mrr_sim_bridge.campaign.matrix import DETECTORS, FULL, QUICK, SETUPS, TITLES, Matrix
 
@@ -128,7 +129,8 @@ def gains_note(matrix: Matrix) -> str:
     def gains(setup: str, rate: float) -> tuple[float, float]:
         by_rate = SETUPS[setup].gains_for_rate
         g = by_rate(rate) if by_rate is not None else {}
-        return (g.get("lam", paper.lam), g.get("adaptation_rates", paper.adaptation_rates)[4])
+        return (g.get("lam", paper.lam),
+                g.get("adaptation_rates", paper.adaptation_rates)[chains.KAPPA])
 
     cells = ["{} {}".format(s, ", ".join("λ {:g} 1/s, κ rate {:g} at {:g} Hz".format(
         *gains(s, r), r) for r in matrix.rates)) for s in matrix.setups]
