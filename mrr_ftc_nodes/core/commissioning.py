@@ -9,7 +9,7 @@ the tracking error :math:`q_e = q - q_d` of eq. 20), is an envelope in the stick
 
     \varepsilon_x(z) = c_0 + c_1 z,\qquad
     c_0 = m \max_{z_k \le z_{cut}} |x_k|,\qquad
-    c_1 = \max_{z_k > z_{cut}} \frac{m_s |x_k| - c_0}{z_k}\ (\ge 0)
+    c_1 = \min\{c : c_0 + c z \ge m_s |x_k|\ \text{for every stuck sample } k\}
 
 over the commissioning samples, with the margins :math:`m` (``commissioning_margin``) and
 :math:`m_s` (``commissioning_stick_margin``): every sample seen while commissioning lies at
@@ -20,6 +20,15 @@ residual away from stick is dominated by the friction-model mismatch and noise, 
 by stiction holding the joint while the nominal model of eq. (35) has no friction at
 :math:`\dot q = 0`; the two terms take both from the module's own data.
 
+:math:`c_1` may be negative: the tightest line over what was seen. The observer residual
+grows while the joint is held (a rising line), but the tracking error of a well-tuned joint
+is *smaller* while it is stuck at a reversal than while it moves (the desired trajectory is
+flat there); a line that could only rise kept the moving level :math:`c_0` at a reversal, and
+a fault that landed while the joint stayed stuck was seen only once the tracking error
+reached it. The line falls only toward a stick level that was seen: it needs samples in the
+top bin (:math:`z \ge 0.95`, the joint held); without them :math:`c_1` is clamped at 0, and
+with no stuck sample at all it is 0.
+
 The third channel is the K_tau estimate of :mod:`mrr_ftc_nodes.core.health`: its threshold is
 :math:`K_{thr} = \min(1 - \Delta_K,\ 1 - m(1 - \min_k \hat K_{\tau,k}))` over the second half
 of the window (the estimate's start transient excluded), :math:`\Delta_K`
@@ -28,9 +37,10 @@ coupling it cannot see), and it moves with payload and sensor drift by about as 
 
 Constants: :math:`z_{cut} = 0.05` (``Z_CUT``: samples with a stick indicator below it count
 as "moving"); the samples with :math:`z > z_{cut}` are kept as the largest :math:`|x|` per
-bin of :math:`z` (``BINS`` bins, each read at its lower edge, so memory stays bounded and the
-envelope can only come out higher). ``FLOOR`` keeps a learned threshold positive on a signal
-that was exactly zero.
+bin of :math:`z` (``BINS`` bins, so memory stays bounded); a bin's largest :math:`|x|` is
+covered over the whole bin (at its lower edge by a rising line, at its upper edge by a falling
+one), so the envelope can only come out higher than the samples ask. ``FLOOR`` keeps a
+learned threshold positive on a signal that was exactly zero.
 
 The window is ``commissioning_time`` seconds of motion (armed samples with
 :math:`|\dot q| \ge` ``motion_speed``), at most 10 s; :meth:`EnvelopeLearner.add` returns
@@ -74,10 +84,19 @@ class ChannelFit:
 
     def envelope(self, margin: float, stick_margin: float) -> Envelope:
         c0 = max(FLOOR, margin * self.moving)
-        c1 = 0.0
+        width = (1.0 - Z_CUT) / BINS
+        c1 = None
         for i, a in enumerate(self.stick):
-            z_low = Z_CUT + i * (1.0 - Z_CUT) / BINS
-            c1 = max(c1, (stick_margin * a - c0) / z_low)
+            if a <= 0.0:
+                continue            # never seen: no constraint
+            z_low = Z_CUT + i * width
+            # the bin's largest |x| covered over the whole bin: at its lower edge for a
+            # rising line, at its upper edge for a falling one
+            need = stick_margin * a - c0
+            slope = max(need / z_low, need / (z_low + width))
+            c1 = slope if c1 is None else max(c1, slope)
+        if c1 is None or (c1 < 0.0 and self.stick[-1] <= 0.0):
+            c1 = max(0.0, c1 or 0.0)     # falling only toward a stick level seen (top bin)
         return Envelope(c0, c1)
 
 

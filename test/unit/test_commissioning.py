@@ -104,3 +104,35 @@ def test_threshold_is_a_number_or_auto():
         build_module_config({"detector": {"threshold": "x"}})
     with pytest.raises(ConfigError, match=r"detector.threshold: must be > 0 or auto"):
         build_module_config({"detector": {"threshold": -1.0}})
+
+
+def _learn_tracking(moving, stuck, z_stuck):
+    """A learner fed a tracking error of ``moving`` away from stick and ``stuck`` at z_stuck."""
+    learner = EnvelopeLearner(duration=1.0, margin=2.0, stick_margin=3.0, k_step=0.1,
+                              motion_speed=0.01)
+    for k in range(1200):
+        held = k % 50 == 0
+        learner.add(DT, 0.0, stuck if held else moving, 0.0 if held else 1.0,
+                    z_stuck if held else 0.0, 1.0)
+    return learner.envelopes()[1]
+
+
+def test_tracking_envelope_falls_toward_a_smaller_stuck_error_seen_at_full_stick():
+    # stuck error 0.04 mrad against 0.3 mrad moving (a joint held at a reversal): the line
+    # falls from 2 x 0.3 to 3 x 0.04 at z = 1 instead of keeping 0.6 mrad while stuck
+    tracking = _learn_tracking(3e-4, 4e-5, 1.0)
+    assert tracking.c0 == pytest.approx(6e-4)
+    assert tracking.c1 < 0.0
+    assert tracking.at(1.0) == pytest.approx(3.0 * 4e-5)
+    assert tracking.at(0.95) >= 3.0 * 4e-5          # the whole top bin covered
+
+
+def test_tracking_envelope_does_not_fall_toward_a_stick_level_never_seen():
+    # stuck samples only half-way (z = 0.5): nothing says what the error is when held
+    tracking = _learn_tracking(3e-4, 4e-5, 0.5)
+    assert tracking.c0 == pytest.approx(6e-4) and tracking.c1 == 0.0
+    # no stuck sample at all: the moving level everywhere
+    learner = EnvelopeLearner(duration=1.0, margin=2.0, stick_margin=3.0, k_step=0.1,
+                              motion_speed=0.01)
+    learner.add(DT, 0.0, 3e-4, 1.0, 0.0, 1.0)
+    assert learner.envelopes()[1] == (pytest.approx(6e-4), 0.0)
