@@ -38,6 +38,28 @@ them at all):
   follows, so ``d`` moves for a few samples and comes back: the halves disagree (without
   that test, a braked neighbour at the Section V start was named a torque-sensor step).
 
+* *torque-sensor noise burst*: at least half (``NOISE_SHARE``) of the second differences
+  :math:`J_k` of :math:`\tau_s` over ``noise_window`` beyond ``NOISE_SIGMAS`` = 6 standard
+  deviations of their learned noise. That noise is an EWMA of :math:`J_k^2` over 1 s (a
+  running mean over its first ``MIN_CHANGES`` samples) in which a sample beyond counts
+  capped at the bound and at a tenth of the weight: a burst cannot teach the estimate its
+  own level within the window that judges it, while the motion's own content is still
+  followed. For white noise at the learned level a sample is beyond 6 σ with probability
+  2e-9; half of them are beyond once the increment noise has risen about 9× (6/0.674): a
+  smaller rise stays a noisier sensor, which the observer filters. The learned level is the
+  joint's whole torque content, not only the sensor's noise (Section V's m1 at 1 kHz: about
+  1 N·m, fifty times its sensor's noise), so the smallest burst named is relative to that.
+  Judged, like the step test, only over ``step_window``-long stretches of one-way motion:
+  at a velocity reversal stiction releases the link with a torque transient of several
+  large second differences (Section V: −85 → −13 → −100 N·m within 10 ms). The test needs
+  ``NOISE_MIN_SAMPLES`` = 40 samples in its window and is off below that (below 800 Hz at
+  the default 50 ms): at 200 Hz a real vibration of the chain reads the same. The 6-module
+  chain of the plug-and-play test at 200 Hz shook for more than 200 ms at 4.3 s, 20–27 of
+  40 second differences beyond 6 σ on five modules at once, and a burst on Section V's m3
+  at 200 Hz shook m2's link so that m2's healthy sensor read as a burst: the measured
+  acceleration is a period's mean and the reading a sample, so the torque balance does not
+  tell the two apart at that rate either.
+
 No signature is judged while the module's detector is not armed (its start and every
 hand-over, ``detector.arm_delay``): the same window the residual test waits.
 
@@ -73,8 +95,7 @@ dominates the inertia (:math:`\rho \to 1`, a direct drive or a heavy payload): t
 jump ratio then approaches the sensor's and the detection is reported ``unknown``. A gain
 error of a sensor whose load is *not* proportional to the acceleration (gravity, another
 joint's coupling) becomes separable with a longer fit (``d`` regressed on :math:`\tau_c` and
-:math:`\tau_s`); that is not done here. A noise burst is not isolated (the observer filters
-it; it shows only if it drives the residual out, then by the onset test).
+:math:`\tau_s`); that is not done here.
 """
 from __future__ import annotations
 
@@ -94,6 +115,11 @@ JUMP_SIGMAS = 6.0
 # values of the step statistic learned before its noise is trusted (a tenth of a second of
 # one-way motion at 1 kHz)
 MIN_CHANGES = 100
+# noise burst (see above): a second difference of tau_s beyond this many learned standard
+# deviations is large; this share of the window's samples large is a burst
+NOISE_SIGMAS = 6.0
+NOISE_SHARE = 0.5
+NOISE_MIN_SAMPLES = 40
 
 
 class FaultIsolator:
@@ -112,6 +138,12 @@ class FaultIsolator:
         self._moving = [0, 0]         # samples of _steps with qdot > and < moving_velocity
         self._var_j = math.nan        # EWMA of the second difference of tau_s, squared
         self._ewma = 1.0 - math.exp(-control_period / 1.0)
+        self._var_quiet = 0.0         # the same, robust (the noise-burst test's noise)
+        self._fed_quiet = 0
+        # off when the window holds fewer than NOISE_MIN_SAMPLES (see above)
+        n_noise = math.ceil(config.noise_window / control_period - 1e-9)
+        self._large: deque[bool] = deque(maxlen=n_noise if n_noise >= NOISE_MIN_SAMPLES else 0)
+        self._n_large = 0
         # The noise of the step test's statistic itself, the change of the mean of d across
         # the window: d's per-sample noise is mostly the differenced velocity's, which
         # telescopes in a mean, so a white-noise estimate from d's increments overstated it
@@ -192,6 +224,7 @@ class FaultIsolator:
                 self._var_j = dj * dj
             else:
                 self._var_j += self._ewma * (dj * dj - self._var_j)
+            self._learn_quiet(dj * dj)
         v, moving = self.config.moving_velocity, self._moving
         if len(st) == st.maxlen:                  # the oldest sample leaves the window
             old = st[0][2]
@@ -205,6 +238,12 @@ class FaultIsolator:
             return ""
         if not (moving[0] == len(st) or moving[1] == len(st)):    # all one way, moving
             return ""
+        large = self._large
+        if (large.maxlen and len(large) == large.maxlen and self._var_quiet > 0.0
+                and self._n_large >= NOISE_SHARE * len(large)):
+            return (f"torque sensor noise burst: {self._n_large} of the last {len(large)} "
+                    f"second differences of its reading beyond {NOISE_SIGMAS:g} x "
+                    f"{math.sqrt(self._var_quiet):.3g} (its learned noise) while moving")
         k = ns + 1                              # the candidate jump sample
         pts = list(st)
         before = sum(x[1] for x in pts[1:k]) / (k - 1)
@@ -255,9 +294,35 @@ class FaultIsolator:
             self._var_change = var + w * (c * c - var)
         return math.sqrt(self._var_change) if self._fed >= MIN_CHANGES else math.nan
 
+    def _learn_quiet(self, dj2: float) -> None:
+        """The noise-burst test's sample: counted large or not, then learned (a running
+        mean over the first ``MIN_CHANGES``, then the EWMA; a large one at a tenth of the
+        weight and capped at the largeness bound, so a burst the test could not judge, at a
+        reversal, is learned only slowly)."""
+        window = self._large
+        if not window.maxlen:
+            return                                  # the test is off at this rate
+        self._fed_quiet += 1
+        if self._fed_quiet <= MIN_CHANGES:
+            var = 0.0 if self._fed_quiet == 1 else self._var_quiet
+            self._var_quiet = var + (dj2 - var) / self._fed_quiet
+            return
+        bound = NOISE_SIGMAS ** 2 * self._var_quiet
+        large = dj2 > bound
+        if len(window) == window.maxlen:
+            self._n_large -= window[0]
+        window.append(large)
+        self._n_large += large
+        if large:
+            self._var_quiet += 0.1 * self._ewma * (bound - self._var_quiet)
+        else:
+            self._var_quiet += self._ewma * (dj2 - self._var_quiet)
+
     def _clear_steps(self) -> None:
         self._steps.clear()
         self._moving = [0, 0]
+        self._large.clear()
+        self._n_large = 0
 
     def _found(self, cls: str, why: str) -> str:
         self.sensor_fault, self.evidence = cls, why

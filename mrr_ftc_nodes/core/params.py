@@ -243,6 +243,11 @@ class IsolationConfig:
     step_window: float = setting(
         0.05, "torque-sensor step test: the torque balance is compared over this long before "
         "and after a sensor jump [s]", gt=0.0, le=10.0)
+    noise_window: float = setting(
+        0.05, "torque-sensor noise burst: at least half of the second differences of tau_s "
+        "over this long beyond 6 standard deviations of their learned noise, while the joint "
+        "moves one way; the test is off while this holds fewer than 40 samples [s]",
+        gt=0.0, le=10.0)
     sensor_ratio: float = setting(
         0.75, "onset torque-sensor jump / torque-balance change (both motor side) at or above "
         "which a detection is the torque sensor's: an actuator change moves the sensor by "

@@ -64,6 +64,7 @@ def test_plant_sensor_faults_change_the_readings():
     ({"torque_sensor_offset": 8.0}, "m3", "torque_sensor"),
     ({"encoder_stuck": True}, "m2", "encoder"),
     ({"encoder_offset": 0.005}, "m1", "encoder"),
+    ({"torque_sensor_noise": 5.0}, "m2", "torque_sensor"),
 ])
 def test_each_fault_is_detected_and_named(event, module, expected):
     res = runner.run(sec5([{"t": ONSET, "module": module, **event}]), plots=False)
@@ -101,6 +102,18 @@ def test_a_section_vi_sensor_step_near_the_noise_is_detected_and_named(onset, ev
     assert m["fault_onset_kinds"] == ["torque_sensor"]
     assert len(m["detections_s"]) == 1 and m["detections_s"][0] - onset <= 0.1
     assert m["detection_classes"] == ["torque_sensor"]
+
+
+def test_a_section_vi_noise_burst_is_named_and_k_hat_frozen():
+    # the campaign's Section VI burst: 0.5 (the sensor's unit) against 0.0005 of its noise
+    res = runner.run(sec6([{"t": 2.0, "module": "m1", "torque_sensor_noise": 0.5}], 2.5),
+                     plots=False)
+    m = res.metrics["m1"]
+    assert len(m["detections_s"]) == 1 and m["detections_s"][0] - 2.0 <= 0.1
+    assert m["detection_classes"] == ["torque_sensor"]
+    assert "noise burst" in res.cores[0].isolation.evidence
+    t, k_hat = res.recorder.times, res.recorder.series("m1", "k_hat")
+    assert abs(m["actuator_effectiveness_estimate_final"] - k_hat[t < 2.0][-1]) <= 0.02
 
 
 def test_a_section_vi_actuator_fault_is_still_named_actuator():
