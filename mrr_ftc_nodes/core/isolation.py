@@ -42,23 +42,19 @@ them at all):
   :math:`J_k` of :math:`\tau_s` over ``noise_window`` beyond ``NOISE_SIGMAS`` = 6 standard
   deviations of their learned noise. That noise is an EWMA of :math:`J_k^2` over 1 s (a
   running mean over its first ``MIN_CHANGES`` samples) in which a sample beyond counts
-  capped at the bound and at a tenth of the weight: a burst cannot teach the estimate its
-  own level within the window that judges it, while the motion's own content is still
-  followed. For white noise at the learned level a sample is beyond 6 σ with probability
-  2e-9; half of them are beyond once the increment noise has risen about 9× (6/0.674): a
-  smaller rise stays a noisier sensor, which the observer filters. The learned level is the
-  joint's whole torque content, not only the sensor's noise (Section V's m1 at 1 kHz: about
-  1 N·m, fifty times its sensor's noise), so the smallest burst named is relative to that.
-  Judged, like the step test, only over ``step_window``-long stretches of one-way motion:
-  at a velocity reversal stiction releases the link with a torque transient of several
-  large second differences (Section V: −85 → −13 → −100 N·m within 10 ms). The test needs
+  capped at the bound and at a tenth of the weight (``NOISE_LARGE_WEIGHT``): a burst cannot
+  teach the estimate its own level within the window that judges it, while the motion's own
+  content is still followed. For white noise at the learned level a sample is beyond 6 σ
+  with probability 2e-9; half of them are beyond once the increment noise has risen about 9×
+  (6/0.674): a smaller rise stays a noisier sensor, which the observer filters. The learned
+  level is the joint's whole torque content, not only the sensor's noise, so the smallest
+  burst named is relative to that. Judged, like the step test, only over
+  ``step_window``-long stretches of one-way motion: at a velocity reversal stiction releases
+  the link with a torque transient of several large second differences. The test needs
   ``NOISE_MIN_SAMPLES`` = 40 samples in its window and is off below that (below 800 Hz at
-  the default 50 ms): at 200 Hz a real vibration of the chain reads the same. The 6-module
-  chain of the plug-and-play test at 200 Hz shook for more than 200 ms at 4.3 s, 20–27 of
-  40 second differences beyond 6 σ on five modules at once, and a burst on Section V's m3
-  at 200 Hz shook m2's link so that m2's healthy sensor read as a burst: the measured
-  acceleration is a period's mean and the reading a sample, so the torque balance does not
-  tell the two apart at that rate either.
+  the default 50 ms): at 200 Hz a real vibration of the chain reads the same (the README has
+  the cases), and the torque balance does not tell the two apart at that rate either: the
+  measured acceleration is a period's mean, the reading a sample.
 
 No signature is judged while the module's detector is not armed (its start and every
 hand-over, ``detector.arm_delay``): the same window the residual test waits.
@@ -120,6 +116,8 @@ MIN_CHANGES = 100
 NOISE_SIGMAS = 6.0
 NOISE_SHARE = 0.5
 NOISE_MIN_SAMPLES = 40
+# a large sample is learned at this share of the EWMA's weight (capped at the bound)
+NOISE_LARGE_WEIGHT = 0.1
 
 
 class FaultIsolator:
@@ -214,8 +212,9 @@ class FaultIsolator:
         return ""
 
     def _sensor_step(self, dtau: float, d: float, qdot: float) -> str:
-        """The torque-sensor step test on the sample ``step_window`` ago (see above); not
-        across a velocity reversal or a stop (sticking friction moves tau_s and d alike)."""
+        """The torque-sensor noise-burst test on the latest ``noise_window`` and the step
+        test on the sample ``step_window`` ago (see above); neither across a velocity
+        reversal or a stop (sticking friction moves tau_s and d alike)."""
         st = self._steps
         self._sample += 1
         if st:
@@ -314,7 +313,7 @@ class FaultIsolator:
         window.append(large)
         self._n_large += large
         if large:
-            self._var_quiet += 0.1 * self._ewma * (bound - self._var_quiet)
+            self._var_quiet += NOISE_LARGE_WEIGHT * self._ewma * (bound - self._var_quiet)
         else:
             self._var_quiet += self._ewma * (dj2 - self._var_quiet)
 
