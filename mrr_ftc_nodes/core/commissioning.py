@@ -96,7 +96,7 @@ class ChannelFit:
             slope = max(need / z_low, need / (z_low + width))
             c1 = slope if c1 is None else max(c1, slope)
         if c1 is None or (c1 < 0.0 and self.stick[-1] <= 0.0):
-            c1 = max(0.0, c1 or 0.0)     # falling only toward a stick level seen (top bin)
+            c1 = 0.0                # falling only toward a stick level seen (top bin)
         return Envelope(c0, c1)
 
 

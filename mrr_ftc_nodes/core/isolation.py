@@ -138,9 +138,9 @@ class FaultIsolator:
         self._ewma = 1.0 - math.exp(-control_period / 1.0)
         self._var_quiet = 0.0         # the same, robust (the noise-burst test's noise)
         self._fed_quiet = 0
-        # off when the window holds fewer than NOISE_MIN_SAMPLES (see above)
         n_noise = math.ceil(config.noise_window / control_period - 1e-9)
-        self._large: deque[bool] = deque(maxlen=n_noise if n_noise >= NOISE_MIN_SAMPLES else 0)
+        self._noise_on = n_noise >= NOISE_MIN_SAMPLES      # off at low rates (see above)
+        self._large: deque[bool] = deque(maxlen=n_noise)
         self._n_large = 0
         # The noise of the step test's statistic itself, the change of the mean of d across
         # the window: d's per-sample noise is mostly the differenced velocity's, which
@@ -238,7 +238,7 @@ class FaultIsolator:
         if not (moving[0] == len(st) or moving[1] == len(st)):    # all one way, moving
             return ""
         large = self._large
-        if (large.maxlen and len(large) == large.maxlen and self._var_quiet > 0.0
+        if (self._noise_on and len(large) == large.maxlen and self._var_quiet > 0.0
                 and self._n_large >= NOISE_SHARE * len(large)):
             return (f"torque sensor noise burst: {self._n_large} of the last {len(large)} "
                     f"second differences of its reading beyond {NOISE_SIGMAS:g} x "
@@ -298,9 +298,9 @@ class FaultIsolator:
         mean over the first ``MIN_CHANGES``, then the EWMA; a large one at a tenth of the
         weight and capped at the largeness bound, so a burst the test could not judge, at a
         reversal, is learned only slowly)."""
+        if not self._noise_on:
+            return
         window = self._large
-        if not window.maxlen:
-            return                                  # the test is off at this rate
         self._fed_quiet += 1
         if self._fed_quiet <= MIN_CHANGES:
             var = 0.0 if self._fed_quiet == 1 else self._var_quiet
