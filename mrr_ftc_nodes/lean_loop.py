@@ -160,7 +160,10 @@ class LeanLoop:
                 if timers:
                     ready = ready_of("timer")
                     for tmr in timers:
-                        if tmr.handle.pointer in ready:
+                        # is_timer_ready: a handler of this round may have cancelled it
+                        # (the bridge's last command ends the run and its step timer),
+                        # and call_timer raises on a cancelled timer (as in the executor)
+                        if tmr.handle.pointer in ready and tmr.handle.is_timer_ready():
                             tmr.handle.call_timer()
                             tmr.callback()
                 if guards:

@@ -41,6 +41,7 @@ from mrr_sim_bridge.tools.deployment import BRIDGE, Deployment
 
 STARTED = "starting with live modules"        # the bridge's log line when stepping starts
 STOP_WAIT_S = 5.0
+LOG_TAIL_LINES = 40       # of the bridge's log in the error when it fails (CI shows it)
 PR_SET_PDEATHSIG = 1
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
 
@@ -185,10 +186,18 @@ class DeployRun:
     def bridge_log(self) -> str:
         return (self.logs / f"{BRIDGE}.log").read_text(errors="replace")
 
+    def bridge_log_tail(self, lines: int = LOG_TAIL_LINES) -> str:
+        """The last ``lines`` lines of the bridge's log (where a traceback ends up)."""
+        return "\n".join(self.bridge_log().splitlines()[-lines:])
+
+    def _bridge_failed(self, what: str) -> RuntimeError:
+        return RuntimeError(f"{what}; see {self.logs / BRIDGE}.log, which ends:\n"
+                            f"{self.bridge_log_tail()}")
+
     def _check_bridge(self) -> None:
         code = self.procs[BRIDGE].poll()
         if code not in (None, 0):
-            raise RuntimeError(f"sim_bridge exited with {code}; see {self.logs / BRIDGE}.log")
+            raise self._bridge_failed(f"sim_bridge exited with {code}")
 
     def wait_started(self, timeout: float = 60.0, poll: float = 0.02) -> float:
         """Wait until the bridge steps (its log says so); the time.time() it was seen."""
@@ -217,8 +226,7 @@ class DeployRun:
             raise TimeoutError(f"the run did not finish within {timeout:g} s wall; see "
                                f"{self.logs}") from None
         if code != 0 or not self.summary_file.is_file():
-            raise RuntimeError(f"sim_bridge exited with {code} without a summary; see "
-                               f"{self.logs / BRIDGE}.log")
+            raise self._bridge_failed(f"sim_bridge exited with {code} without a summary")
         return json.loads(self.summary_file.read_text())
 
     # ------------------------------------------------------------------ partitions, results

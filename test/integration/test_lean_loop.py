@@ -111,6 +111,33 @@ def test_a_handler_that_holds_the_loop_is_reported_by_name(monkeypatch):
         peer.destroy_node()
 
 
+def test_a_timer_cancelled_by_a_handler_of_the_same_round_is_not_called(monkeypatch):
+    """Both timers are due when the loop waits; the first one's handler cancels the second
+    (as the bridge's last command ends its run and cancels its step timer): the second is
+    skipped, not called (rcl raises 'timer is canceled', which ended a realtime run)."""
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(76)))
+    with ros_context() as (context, executor):
+        node = Node("owner", context=context)
+        group = LeanGroup()
+        calls = []
+        second = None
+
+        def first():
+            calls.append("first")
+            second.cancel()
+
+        timers = [node.create_timer(0.001, first, callback_group=group)]
+        second = node.create_timer(0.001, lambda: calls.append("second"), callback_group=group)
+        timers.append(second)
+        deadline = time.monotonic() + 5.0
+        while any(t.time_until_next_call() > 0 for t in timers):      # both due
+            assert time.monotonic() < deadline
+        LeanLoop(node, group, executor).run(stop=lambda: bool(calls))
+        assert calls == ["first"]
+        assert second.is_canceled()
+        node.destroy_node()
+
+
 def test_the_groups_liveliness_events_are_handled_by_the_loop_itself(monkeypatch):
     """A lost lease is handled as it fires, not at the next housekeeping: here there is
     none after the first (period 1000 s), so only the loop can have delivered it."""
