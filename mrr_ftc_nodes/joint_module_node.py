@@ -65,6 +65,14 @@ from mrr_ftc_nodes.state_store import DurableWriter, read_state
 
 HEARTBEAT_PERIOD_S = 1.0
 RECORD_TOL_S = 1e-9      # a record due at t is published at the first step t_k >= t - this
+# A wall-clock silence between two of our samples longer than this fraction of the liveliness
+# lease may have got this module reported lost (and its joint braked): the bridge's and our
+# clocks of the silence differ by the DDS timers' and the scheduler's latency.
+HELD_SILENCE_FRACTION = 0.75
+# After such a silence, the samples within which a gap of missed steps is read as the
+# bridge's hold: those already queued when the bridge noticed the loss (at most the stream
+# depth) come first, with no step missed.
+HELD_WATCH_SAMPLES = protocol.STREAM_QOS.depth + 1
 MODULE_SPEC = spec("module", "", "module name; the node runs in /mrr/<module>", read_only=True,
                    pattern=MODULE_NAME_PATTERN)
 SPECS = (*params.parameter_specs(), *NODE_SPECS)     # every setting but the module name
@@ -102,6 +110,7 @@ class JointModuleNode(Node):
                          if node.state_file or node.event_log else None)
         self._pending: dict[int, list] = {}     # stamp key -> [encoder, torque] (decoded)
         self._last_sample_wall = None
+        self._held_watch = 0    # samples left in which missed steps are a hold
         self._accepting = True            # the last sample was accepted (or none came yet)
         # the flag: last value handed to the disk, last on disk (set by the writer thread),
         # last published on `fault` (see _hand_over_flag)
@@ -234,15 +243,23 @@ class JointModuleNode(Node):
         now, last_wall, last_t = time.monotonic(), self._last_sample_wall, self.core.last_time
         self._last_sample_wall = now
         self._stale_timer.reset()
-        if (last_wall is not None and last_t is not None and not self.core.stale
-                and now - last_wall > protocol.LIVELINESS_LEASE_S
+        if last_wall is not None and now - last_wall > (HELD_SILENCE_FRACTION
+                                                       * protocol.LIVELINESS_LEASE_S):
+            self._held_watch = HELD_WATCH_SAMPLES
+        if (self._held_watch and last_t is not None and not self.core.stale
                 and t - last_t > 1.5 * self.core.control_period):
-            # Steps missed after a silence longer than the liveliness lease: the bridge has
+            # Steps missed after a silence of about the liveliness lease: the bridge has
             # noticed this module lost and held its joint (braked) meanwhile, whatever the
             # simulated length of the gap (a slow lockstep run covers little of it, less
-            # than input.max_gap): a hand-over, not one long control period.
+            # than input.max_gap): a hand-over, not one long control period. The gap may
+            # come a few samples after the silence: a module that stalled itself first
+            # answers the samples queued meanwhile, and the bridge stops sending it samples
+            # only once it noticed the loss.
             self.core.resync()
             self.core.gaps += 1
+            self._held_watch = 0
+        elif self._held_watch:
+            self._held_watch -= 1
         if self.core.stale:
             t_new = t
             if self.core.last_time is not None and t_new <= self.core.last_time:

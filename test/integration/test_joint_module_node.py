@@ -14,7 +14,7 @@ from std_msgs.msg import Bool
 from mrr_ftc_nodes import protocol
 from mrr_ftc_nodes.core import params
 from mrr_ftc_nodes.core.params import ConfigError
-from mrr_ftc_nodes.joint_module_node import NODE_PARAMS, JointModuleNode
+from mrr_ftc_nodes.joint_module_node import HELD_WATCH_SAMPLES, NODE_PARAMS, JointModuleNode
 from test.rosutil import ros_context, spin_until
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -174,10 +174,11 @@ def rclpy_node(ctx):
 
 def test_steps_missed_after_a_silence_past_the_lease_are_a_hand_over():
     """The bridge brakes a module it noticed lost (liveliness lease): samples that come back
-    after a wall-clock silence longer than the lease with steps missed start a new time base,
-    even when the simulated gap is shorter than input.max_gap (a slow lockstep run); a
-    silence without missed steps (lockstep waiting for another module) or missed steps
-    without a silence (message loss) do not."""
+    after a wall-clock silence of about the lease with steps missed start a new time base,
+    even when the simulated gap is shorter than input.max_gap (a slow lockstep run), and also
+    when the gap comes only after the sample queued during the silence (the module itself
+    stalled); a silence without missed steps (lockstep waiting for another module) or missed
+    steps without a silence (message loss) do not."""
     with ros_context() as (ctx, ex):
         node = JointModuleNode("m1", context=ctx)
         probe = rclpy_node(ctx)
@@ -203,11 +204,21 @@ def test_steps_missed_after_a_silence_past_the_lease_are_a_hand_over():
                 sample(t)
             assert node.core.gaps == 0
             time.sleep(protocol.LIVELINESS_LEASE_S + 0.05)   # the silence is the stimulus
-            sample(0.006)                               # no step missed: no hand-over
+            t = 0.006
+            for _ in range(HELD_WATCH_SAMPLES):         # no step missed: no hand-over
+                sample(t)
+                t = round(t + 0.001, 6)
+            sample(t + 0.001)                           # a loss long after the silence
             assert node.core.gaps == 0
+            t += 0.001
             time.sleep(protocol.LIVELINESS_LEASE_S + 0.05)
-            sample(0.040)                    # 33 steps missed, 0.034 s < input.max_gap
+            sample(round(t + 0.034, 6))      # 33 steps missed, 0.034 s < input.max_gap
             assert node.core.gaps == 1
+            t += 0.034
+            time.sleep(protocol.LIVELINESS_LEASE_S + 0.05)     # the module stalled: it
+            sample(round(t + 0.001, 6))                        # answers the queued sample
+            sample(round(t + 0.085, 6))      # then the bridge's hold, with no silence
+            assert node.core.gaps == 2
         finally:
             probe.destroy_node()
             node.destroy_node()
