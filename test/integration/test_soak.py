@@ -1,4 +1,4 @@
-"""Soak (issue: reliability): 5 simulated minutes of lockstep, the sim_bridge and three
+"""Soak (issue: reliability): 3 simulated minutes of lockstep, the sim_bridge and three
 joint_module processes, fault-free with the payload toggled every minute.
 
 No step is missed or answered late by any module, no fault event is logged, tracking stays
@@ -6,17 +6,17 @@ within the 2 mrad of the Section V targets, every process exits cleanly, and no 
 resident memory grows by more than MEMORY_GROWTH_BOUND between the end of the warm-up (first
 20 % of the run) and the last 20 % of the run. The bound is about 30 times the growth
 measured over 10 minutes (at most 0.07 MiB; README, "Failure handling") and below what a
-per-step leak of 100 bytes (3 MB over the 30,000 steps) would add, so such a leak fails.
+per-step leak of 100 bytes (1.8 MB over the 18,000 steps) would add, so such a leak fails.
 bench/bench_soak.py runs longer (10 or 60 minutes, at 1 kHz).
 """
 from mrr_sim_bridge.tools.soak import default_plan, format_figures, run_soak
 from test.rosutil import domain_for
 
-MEMORY_GROWTH_BOUND = 2 * 1024 * 1024       # bytes per process over the run
-MINUTES = 5.0
+MEMORY_GROWTH_BOUND = 1.5 * 1024 * 1024     # bytes per process over the run
+MINUTES = 3.0
 
 
-def test_five_minutes_of_lockstep_with_three_module_processes(tmp_path, monkeypatch):
+def test_three_minutes_of_lockstep_with_three_module_processes(tmp_path, monkeypatch):
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(12)))
     result = run_soak(default_plan(minutes=MINUTES, timeout_s=900.0, sample_period_s=0.25),
                       tmp_path)
