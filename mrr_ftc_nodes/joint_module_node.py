@@ -73,6 +73,9 @@ HELD_SILENCE_FRACTION = 0.75
 # bridge's hold: those already queued when the bridge noticed the loss (at most the stream
 # depth) come first, with no step missed.
 HELD_WATCH_SAMPLES = protocol.STREAM_QOS.depth + 1
+# The shortest gap read as a hold [control periods]: shorter ones are message loss (5 samples
+# lost in a row at 5 % loss: 3e-7), and a joint braked for so few steps was hardly moved.
+HELD_MIN_PERIODS = 5
 MODULE_SPEC = spec("module", "", "module name; the node runs in /mrr/<module>", read_only=True,
                    pattern=MODULE_NAME_PATTERN)
 SPECS = (*params.parameter_specs(), *NODE_SPECS)     # every setting but the module name
@@ -247,7 +250,7 @@ class JointModuleNode(Node):
                                                        * protocol.LIVELINESS_LEASE_S):
             self._held_watch = HELD_WATCH_SAMPLES
         if (self._held_watch and last_t is not None and not self.core.stale
-                and t - last_t > 1.5 * self.core.control_period):
+                and t - last_t > HELD_MIN_PERIODS * self.core.control_period):
             # Steps missed after a silence of about the liveliness lease: the bridge has
             # noticed this module lost and held its joint (braked) meanwhile, whatever the
             # simulated length of the gap (a slow lockstep run covers little of it, less

@@ -174,11 +174,11 @@ def rclpy_node(ctx):
 
 def test_steps_missed_after_a_silence_past_the_lease_are_a_hand_over():
     """The bridge brakes a module it noticed lost (liveliness lease): samples that come back
-    after a wall-clock silence of about the lease with steps missed start a new time base,
-    even when the simulated gap is shorter than input.max_gap (a slow lockstep run), and also
-    when the gap comes only after the sample queued during the silence (the module itself
-    stalled); a silence without missed steps (lockstep waiting for another module) or missed
-    steps without a silence (message loss) do not."""
+    after a wall-clock silence of about the lease with more than HELD_MIN_PERIODS steps missed
+    start a new time base, even when the simulated gap is shorter than input.max_gap (a slow
+    lockstep run), and also when the gap comes only after the sample queued during the
+    silence (the module itself stalled); a silence without missed steps (lockstep waiting for
+    another module) or with one (message loss), or missed steps without a silence, do not."""
     with ros_context() as (ctx, ex):
         node = JointModuleNode("m1", context=ctx)
         probe = rclpy_node(ctx)
@@ -200,17 +200,18 @@ def test_steps_missed_after_a_silence_past_the_lease_are_a_hand_over():
             assert spin_until(ex, lambda: enc.get_subscription_count() == 1
                               and tor.get_subscription_count() == 1)
             assert node.core.gaps == 0
-            for t in (0.0, 0.001, 0.002, 0.005):   # two samples lost: no silence
+            for t in (0.0, 0.001, 0.002, 0.010):   # seven samples lost: no silence
                 sample(t)
             assert node.core.gaps == 0
             time.sleep(protocol.LIVELINESS_LEASE_S + 0.05)   # the silence is the stimulus
-            t = 0.006
-            for _ in range(HELD_WATCH_SAMPLES):         # no step missed: no hand-over
+            sample(0.011)                               # no step missed: no hand-over
+            sample(0.013)                               # one lost: a loss, not a hold
+            t = 0.014
+            for _ in range(HELD_WATCH_SAMPLES):
                 sample(t)
                 t = round(t + 0.001, 6)
-            sample(t + 0.001)                           # a loss long after the silence
             assert node.core.gaps == 0
-            t += 0.001
+            t -= 0.001
             time.sleep(protocol.LIVELINESS_LEASE_S + 0.05)
             sample(round(t + 0.034, 6))      # 33 steps missed, 0.034 s < input.max_gap
             assert node.core.gaps == 1
