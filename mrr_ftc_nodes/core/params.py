@@ -159,9 +159,8 @@ class DetectorConfig:
         8.0, "'auto': seconds of motion (|qdot| >= motion_speed, armed) learned from before "
         "the test is armed [s]", gt=0.0, le=10.0)
     commissioning_margin: float = setting(
-        1.6, "'auto': every learned threshold is this times the largest value seen while "
-        "commissioning (the calibrated threshold's margin too; its false-alarm check is "
-        "the campaign's fault-free runs, README) [-]", ge=1.0)
+        2.0, "'auto': every learned threshold is this times the largest value seen while "
+        "commissioning [-]", ge=1.0)
     commissioning_stick_margin: float = setting(
         3.0, "'auto': the same for the stick terms: the residual while stuck varies more from "
         "one stick to the next than when moving (it depends on the command swing while "

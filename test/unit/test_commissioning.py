@@ -80,10 +80,9 @@ def test_auto_arms_after_the_window_of_motion_and_detects_above_what_it_learned(
         k += 1
         assert k < 5000
     assert k * DT == pytest.approx(2.0, abs=2 * DT)
-    margin = DetectorConfig().commissioning_margin
-    assert det.threshold == pytest.approx(margin * 0.004, rel=1e-3)
-    assert not det.update(k * DT, 0.95 * margin * 0.004, 0.5, 1e-4, 1.0)
-    assert det.update((k + 1) * DT, 1.05 * margin * 0.004, 0.5, 1e-4, 1.0)
+    assert det.threshold == pytest.approx(2.0 * 0.004, rel=1e-3)
+    assert not det.update(k * DT, 0.0075, 0.5, 1e-4, 1.0)
+    assert det.update((k + 1) * DT, 0.0085, 0.5, 1e-4, 1.0)
 
 
 def test_fault_during_commissioning_flags_through_k_hat_and_restarts_the_window():
