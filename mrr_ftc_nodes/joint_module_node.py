@@ -65,10 +65,10 @@ from mrr_ftc_nodes.state_store import DurableWriter, read_state
 
 HEARTBEAT_PERIOD_S = 1.0
 RECORD_TOL_S = 1e-9      # a record due at t is published at the first step t_k >= t - this
-# A wall-clock silence between two of our samples longer than this fraction of the liveliness
-# lease may have got this module reported lost (and its joint braked): the bridge's and our
-# clocks of the silence differ by the DDS timers' and the scheduler's latency.
-HELD_SILENCE_FRACTION = 0.75
+# A wall-clock silence between two of our samples longer than this (0.75 of the liveliness
+# lease) may have got this module reported lost (and its joint braked): the bridge's and our
+# clocks of the silence differ by the DDS timers' and the scheduler's latency [s].
+HELD_SILENCE_S = 0.75 * protocol.LIVELINESS_LEASE_S
 # After such a silence, the samples within which a gap of missed steps is read as the
 # bridge's hold: those already queued when the bridge noticed the loss (at most the stream
 # depth) come first, with no step missed.
@@ -246,8 +246,7 @@ class JointModuleNode(Node):
         now, last_wall, last_t = time.monotonic(), self._last_sample_wall, self.core.last_time
         self._last_sample_wall = now
         self._stale_timer.reset()
-        if last_wall is not None and now - last_wall > (HELD_SILENCE_FRACTION
-                                                       * protocol.LIVELINESS_LEASE_S):
+        if last_wall is not None and now - last_wall > HELD_SILENCE_S:
             self._held_watch = HELD_WATCH_SAMPLES
         if (self._held_watch and last_t is not None and not self.core.stale
                 and t - last_t > HELD_MIN_PERIODS * self.core.control_period):
