@@ -11,9 +11,13 @@ the tracking error :math:`q_e = q - q_d` of eq. 20), is an envelope in the stick
     c_0 = m \max_{z_k \le z_{cut}} |x_k|,\qquad
     c_1 = \min\{c : c_0 + c z \ge m_s |x_k|\ \text{for every stuck sample } k\}
 
-over the commissioning samples, with the margins :math:`m` (``commissioning_margin``) and
-:math:`m_s` (``commissioning_stick_margin``): every sample seen while commissioning lies at
-or below :math:`\varepsilon_x(z)/m`, a stuck one at or below :math:`\varepsilon_x(z)/m_s`.
+over the commissioning samples, with the margins :math:`m` (``commissioning_margin`` for the
+residual, ``commissioning_tracking_margin`` for the tracking error) and :math:`m_s`
+(``commissioning_stick_margin``): every sample seen while commissioning lies at or below
+:math:`\varepsilon_x(z)/m`, a stuck one at or below :math:`\varepsilon_x(z)/m_s`.
+The tracking error's margin is the larger one: a full campaign with 1.6 for every channel
+gave one false alarm, a base module's tracking error 3 s after a payload step that
+commissioning had not seen, and none from the residual or the K_tau channel.
 The stick margin is larger because the residual while stuck depends on how far the command
 swings while the joint is held, which differs from one stick to the next. The fault-free
 residual away from stick is dominated by the friction-model mismatch and noise, near stick
@@ -27,7 +31,12 @@ flat there); a line that could only rise kept the moving level :math:`c_0` at a 
 a fault that landed while the joint stayed stuck was seen only once the tracking error
 reached it. The line falls only toward a stick level that was seen: it needs samples in the
 top bin (:math:`z \ge 0.95`, the joint held); without them :math:`c_1` is clamped at 0, and
-with no stuck sample at all it is 0.
+with no stuck sample at all it is 0. Nor does it fall below :math:`c_0/m_s`: how small the
+error of a stick is depends on where the joint stuck against the reversal of the desired
+trajectory, which differs from one reversal to the next more than the margin covers, and a
+commissioning window holds only a few reversals. (Seen without that floor: a Section VI run
+with five times the sensor noise learned a stuck level of 0.04 mrad against 0.32 mrad moving,
+and a stick 30 s later read 0.14 mrad, a false alarm.)
 
 The third channel is the K_tau estimate of :mod:`mrr_ftc_nodes.core.health`: its threshold is
 :math:`K_{thr} = \min(1 - \Delta_K,\ 1 - m(1 - \min_k \hat K_{\tau,k}))` over the second half
@@ -97,6 +106,8 @@ class ChannelFit:
             c1 = slope if c1 is None else max(c1, slope)
         if c1 is None or (c1 < 0.0 and self.stick[-1] <= 0.0):
             c1 = 0.0                # falling only toward a stick level seen (top bin)
+        elif c1 < 0.0:              # and at most to c0 / stick_margin
+            c1 = max(c1, c0 / stick_margin - c0)
         return Envelope(c0, c1)
 
 
@@ -104,9 +115,10 @@ class EnvelopeLearner:
     """The commissioning window of one module: residual and tracking-error envelopes."""
 
     def __init__(self, duration: float, margin: float, stick_margin: float, k_step: float,
-                 motion_speed: float):
+                 motion_speed: float, tracking_margin: float | None = None):
         self.duration = duration
         self.margin = margin
+        self.tracking_margin = margin if tracking_margin is None else tracking_margin
         self.stick_margin = stick_margin
         self.k_step = k_step
         self.motion_speed = motion_speed
@@ -137,7 +149,7 @@ class EnvelopeLearner:
     def envelopes(self) -> tuple[Envelope, Envelope]:
         """(residual, tracking-error) envelopes learned so far."""
         return (self.residual.envelope(self.margin, self.stick_margin),
-                self.tracking.envelope(self.margin, self.stick_margin))
+                self.tracking.envelope(self.tracking_margin, self.stick_margin))
 
     def k_threshold(self) -> float:
         """K_tau threshold learned so far."""

@@ -94,7 +94,7 @@ class FaultDetector:
             self.learner = EnvelopeLearner(
                 config.commissioning_time, config.commissioning_margin,
                 config.commissioning_stick_margin, config.commissioning_k_step,
-                config.motion_speed)
+                config.motion_speed, config.commissioning_tracking_margin)
             self.residual_envelope, self.tracking_envelope = OFF, OFF
             self.k_threshold = 0.0
         elif config.method == "threshold":

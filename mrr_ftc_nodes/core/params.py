@@ -159,8 +159,11 @@ class DetectorConfig:
         8.0, "'auto': seconds of motion (|qdot| >= motion_speed, armed) learned from before "
         "the test is armed [s]", gt=0.0, le=10.0)
     commissioning_margin: float = setting(
-        2.0, "'auto': every learned threshold is this times the largest value seen while "
-        "commissioning [-]", ge=1.0)
+        1.6, "'auto': the learned residual and K_tau thresholds are this times the largest "
+        "value (of the residual, of 1 - K_tau) seen while commissioning [-]", ge=1.0)
+    commissioning_tracking_margin: float = setting(
+        2.0, "'auto': the same for the tracking-error threshold, larger: a payload step "
+        "moves the tracking error of a base module more than its residual [-]", ge=1.0)
     commissioning_stick_margin: float = setting(
         3.0, "'auto': the same for the stick terms: the residual while stuck varies more from "
         "one stick to the next than when moving (it depends on the command swing while "

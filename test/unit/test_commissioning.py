@@ -73,7 +73,7 @@ def detector_auto(**extra):
 
 
 def test_auto_arms_after_the_window_of_motion_and_detects_above_what_it_learned():
-    det = detector_auto()
+    det = detector_auto(commissioning_margin=2.0)
     k = 0
     while det.commissioning:
         assert not det.update(k * DT, 0.004 * math.sin(k * 0.01), 0.5, 1e-4, 1.0)
@@ -118,13 +118,13 @@ def _learn_tracking(moving, stuck, z_stuck):
 
 
 def test_tracking_envelope_falls_toward_a_smaller_stuck_error_seen_at_full_stick():
-    # stuck error 0.04 mrad against 0.3 mrad moving (a joint held at a reversal): the line
-    # falls from 2 x 0.3 to 3 x 0.04 at z = 1 instead of keeping 0.6 mrad while stuck
-    tracking = _learn_tracking(3e-4, 4e-5, 1.0)
+    # stuck error 0.08 mrad against 0.3 mrad moving (a joint held at a reversal): the line
+    # falls from 2 x 0.3 to 3 x 0.08 at z = 1 instead of keeping 0.6 mrad while stuck
+    tracking = _learn_tracking(3e-4, 8e-5, 1.0)
     assert tracking.c0 == pytest.approx(6e-4)
     assert tracking.c1 < 0.0
-    assert tracking.at(1.0) == pytest.approx(3.0 * 4e-5)
-    assert tracking.at(0.95) >= 3.0 * 4e-5          # the whole top bin covered
+    assert tracking.at(1.0) == pytest.approx(3.0 * 8e-5)
+    assert tracking.at(0.95) >= 3.0 * 8e-5          # the whole top bin covered
 
 
 def test_tracking_envelope_does_not_fall_toward_a_stick_level_never_seen():
@@ -136,3 +136,26 @@ def test_tracking_envelope_does_not_fall_toward_a_stick_level_never_seen():
                               motion_speed=0.01)
     learner.add(DT, 0.0, 3e-4, 1.0, 0.0, 1.0)
     assert learner.envelopes()[1] == (pytest.approx(6e-4), 0.0)
+
+
+def test_the_tracking_channel_has_its_own_margin():
+    # residual and K_tau at commissioning_margin, the tracking error at its own (larger):
+    # a payload step moves a base module's tracking error more than its residual
+    learner = EnvelopeLearner(duration=1.0, margin=1.6, stick_margin=3.0, k_step=0.1,
+                              motion_speed=0.01, tracking_margin=2.0)
+    for k in range(1100):
+        learner.add(DT, 0.005, 3e-4, 1.0, 0.0, 0.8 if k == 900 else 1.0)
+    residual, tracking = learner.envelopes()
+    assert residual.c0 == pytest.approx(1.6 * 0.005)
+    assert tracking.c0 == pytest.approx(2.0 * 3e-4)
+    assert learner.k_threshold() == pytest.approx(1.0 - 1.6 * 0.2)
+    det = FaultDetector(DetectorConfig())
+    assert det.learner.margin == 1.6 and det.learner.tracking_margin == 2.0
+
+
+def test_tracking_envelope_falls_at_most_to_the_moving_level_over_the_stick_margin():
+    # a stuck error 30 x smaller than the moving one: the line stops at c0 / 3, because the
+    # error of the next stick depends on where the joint sticks against the reversal
+    tracking = _learn_tracking(3e-4, 1e-5, 1.0)
+    assert tracking.c0 == pytest.approx(6e-4)
+    assert tracking.at(1.0) == pytest.approx(6e-4 / 3.0)
