@@ -56,6 +56,18 @@ them at all):
   the cases), and the torque balance does not tell the two apart at that rate either: the
   measured acceleration is a period's mean, the reading a sample.
 
+* *K_tau estimate above one*: :math:`\hat K_\tau` of :mod:`~mrr_ftc_nodes.core.health`
+  above ``k_above`` once the module has been armed for ``K_SETTLE_S`` (the estimate's start
+  transient). An actuator delivers at most the torque it is commanded (:math:`K_\tau \le 1`
+  in the model of eq. 6), so a fit that needs more explains a link torque the sensor reads
+  *low*: its gain fell. That is the gain fault the step test misses, a gain change while
+  the link torque is small (no jump at the onset) or on a joint whose load is proportional
+  to its acceleration, where the sensor and the actuator terms are collinear and the
+  estimate moves instead. The other direction is not separable that way: a gain that rose
+  reads as :math:`\hat K_\tau < 1`, an actuator loss (see the last paragraph). The rule is
+  only applied while the module's flag is down: an estimate restarted by a detection is no
+  evidence.
+
 No signature is judged while the module's detector is not armed (its start and every
 hand-over, ``detector.arm_delay``): the same window the residual test waits.
 
@@ -118,6 +130,8 @@ NOISE_SHARE = 0.5
 NOISE_MIN_SAMPLES = 40
 # a large sample is learned at this share of the EWMA's weight (capped at the bound)
 NOISE_LARGE_WEIGHT = 0.1
+# the K_tau-above-one signature is judged after the module was armed this long [s]
+K_SETTLE_S = 1.0
 
 
 class FaultIsolator:
@@ -155,6 +169,7 @@ class FaultIsolator:
         self._prev: tuple[float, float, float] | None = None             # q, qdot, tau_s
         self._same_tau = 0
         self._same_enc = 0
+        self._judged_s = 0.0          # armed time judged so far (K_tau rule from K_SETTLE_S)
         self.sensor_fault = ""        # class of a sensor fault seen directly (latched)
         self.evidence = ""            # why the last class was given
         self.detections: list[tuple[float, str]] = []
@@ -167,12 +182,13 @@ class FaultIsolator:
         self._same_tau = self._same_enc = 0
 
     def observe(self, dt: float, q: float, qdot: float, tau_s: float, tau_applied: float,
-                qdot_d: float, judge: bool = True) -> str:
-        """One accepted sample (``tau_applied``: the command of the period that ended now);
-        returns the class of a sensor fault first seen now, '' otherwise. With ``judge``
-        false (the module's detector not armed: its start or a hand-over) the sample only
-        extends the history: no signature spans such a window (a joint the bridge still held
-        braked sticks and slips, which the drive's differenced velocity does not follow)."""
+                qdot_d: float, judge: bool = True, k_hat: float = 1.0) -> str:
+        """One accepted sample (``tau_applied``: the command of the period that ended now;
+        ``k_hat``: the K_tau estimate, 1 when it is no evidence); returns the class of a
+        sensor fault first seen now, '' otherwise. With ``judge`` false (the module's
+        detector not armed: its start or a hand-over) the sample only extends the history:
+        no signature spans such a window (a joint the bridge still held braked sticks and
+        slips, which the drive's differenced velocity does not follow)."""
         prev = self._prev
         self._prev = (q, qdot, tau_s)
         if prev is None or not self.config.enabled:
@@ -190,6 +206,11 @@ class FaultIsolator:
             return ""
         if self.sensor_fault:
             return ""
+        self._judged_s += dt
+        if k_hat > cfg.k_above and self._judged_s >= K_SETTLE_S:
+            return self._found(TORQUE_SENSOR, f"K_tau estimate {k_hat:.4f} above "
+                               f"{cfg.k_above:g}: more torque than commanded, the torque "
+                               "sensor reads low (its gain fell)")
         step = self._sensor_step(tau_s - tau0, d, qdot)
         if step:
             return self._found(TORQUE_SENSOR, step)

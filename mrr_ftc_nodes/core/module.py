@@ -94,8 +94,10 @@ class JointModuleCore:
         residual = self.observer.update(dt, qdot, tau_s, self._tau_applied)
         self._residual = residual
         q_d, qdot_d, qddot_d = self.trajectory(t)
+        # K_tau is evidence only while the flag is down: a detection restarts its fit
         sensor_now = self.isolation.observe(dt, q, qdot, tau_s, self._tau_applied, qdot_d,
-                                            judge=self.detector.armed)
+                                            judge=self.detector.armed,
+                                            k_hat=1.0 if self._fault else self.health.k_hat)
         if first:
             self._start_blend(t, q - q_d, qdot - qdot_d)
         adapt = True

@@ -159,3 +159,45 @@ def test_no_signature_is_judged_while_the_detector_is_not_armed():
         return [c for c in found if c]
     assert run(True) == ["encoder"]
     assert run(False) == []
+
+
+def test_a_k_hat_above_one_names_the_torque_sensor_once_the_estimate_settled():
+    """An actuator delivers at most its command (K_tau <= 1): an estimate above k_above
+    (1.1) is a sensor reading low. Not before K_SETTLE_S of armed time (the estimate's start
+    transient), not from an estimate at or below the bound, not while not judged."""
+    def first_found(k_hat_at, judge=True, samples=3000):
+        iso = runner.build_cores(sec5([], 0.1))[0].isolation
+        dt, v, q = 1e-3, 0.5, 0.0
+        for k in range(samples):
+            q += v * dt
+            found = iso.observe(dt, q, v, 1.0 + 0.01 * k, 0.0, v, judge=judge,
+                                k_hat=k_hat_at(k))
+            if found:
+                return k, found, iso.evidence
+        return None
+    assert first_found(lambda k: 1.1) is None
+    k, found, why = first_found(lambda k: 1.12)
+    assert found == "torque_sensor" and "reads low" in why
+    assert k == pytest.approx(1000, abs=2)          # after 1 s armed, not at the first sample
+    assert first_found(lambda k: 1.12, judge=False) is None
+    k, found, _ = first_found(lambda k: 1.2 if k >= 2000 else 1.0)
+    assert found == "torque_sensor" and k == 2000
+
+
+def test_a_gain_that_fell_on_the_tip_module_is_named_the_torque_sensor_through_k_hat():
+    # Section V's tip: its load is proportional to its acceleration, so a gain step of 0.8
+    # has no onset jump the step test sees; the K_tau fit rises instead (the sensor reads
+    # less than the link gets), which no actuator fault can do
+    raw = copy.deepcopy(scenario.load_raw(resolve_config("paper_sec5")))
+    gain = raw["modules"][2]["torque_sensor"]["gain"]
+    raw["duration"], raw["events"] = 7.5, [{"t": 3.0, "module": "m3",
+                                            "torque_sensor_gain": 0.8 * gain}]
+    res = runner.run(scenario.from_dict(raw), plots=False)
+    m = res.metrics["m3"]
+    assert len(m["detections_s"]) == 1 and m["detection_classes"] == ["torque_sensor"]
+    assert "reads low" in res.cores[2].isolation.evidence
+    assert res.metrics["m1"]["detections_s"] == res.metrics["m2"]["detections_s"] == []
+    t, k_hat = res.recorder.times, res.recorder.series("m3", "k_hat")
+    frozen = k_hat[t > m["detections_s"][0] + 0.01]
+    assert frozen.max() - frozen.min() == 0.0 and frozen.max() <= 1.1
+    assert res.cores[2].status().values["k_hat_valid"] == "false"
