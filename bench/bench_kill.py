@@ -348,6 +348,18 @@ class Bench:
         self.all_procs.append(proc)
         return proc
 
+    def print_start_failure(self) -> None:
+        """What a start that never completed leaves to read: the lockstep state, each
+        module process's state, and the tail of their common log."""
+        core = self.core
+        print(f"  lockstep step {core.k}, phase {core.phase.value}, live {sorted(core.live)}, "
+              f"on probation {sorted(core.probation)}, awaiting {sorted(core.awaiting)}; "
+              + ", ".join(f"{m}: {'running' if p.poll() is None else f'exit {p.returncode}'}"
+                          for m, p in self.procs.items()), flush=True)
+        self.log.flush()
+        tail = (self.folder / "processes.log").read_bytes()[-4000:].decode(errors="replace")
+        print("  module processes' log (last 4,000 bytes):\n" + tail, flush=True)
+
     def close(self) -> None:
         try:
             self.ex.shutdown()
@@ -654,6 +666,7 @@ def main() -> int:
         try:
             if not bench.spin(lambda: core.k > 200 and bench.all_attached(), timeout=60.0):
                 print("the modules never all answered: giving up", flush=True)
+                bench.print_start_failure()
                 return 1
             shm_peers = shm_peer_ports()
             bench.activity = "warm-up"
