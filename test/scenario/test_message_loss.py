@@ -20,8 +20,8 @@ def run(*overrides):
 
 
 @pytest.fixture(scope="module")
-def loss_free():
-    return run()
+def loss_free(paper_sec5_run):
+    return paper_sec5_run
 
 
 @pytest.mark.parametrize("seed", [1, 2])

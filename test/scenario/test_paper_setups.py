@@ -19,8 +19,8 @@ def run(name, *overrides):
 
 
 @pytest.fixture(scope="module")
-def sec5_1khz():
-    return run("paper_sec5")
+def sec5_1khz(paper_sec5_run):
+    return paper_sec5_run.metrics
 
 
 @pytest.fixture(scope="module")
