@@ -76,6 +76,12 @@ HELD_WATCH_SAMPLES = protocol.STREAM_QOS.depth + 1
 # The shortest gap read as a hold [control periods]: shorter ones are message loss (5 samples
 # lost in a row at 5 % loss: 3e-7), and a joint braked for so few steps was hardly moved.
 HELD_MIN_PERIODS = 5
+# The stale check runs every this fraction of input.timeout (at least every control period)
+# and compares the wall time since the last sample: STALE within (1 + this) x the timeout.
+# Not a timer reset by each sample: that costs a call per step, and in a lockstep run
+# slower than real time a timer of one control period fires (and wakes the loop) between
+# every two steps.
+STALE_CHECK_FRACTION = 0.05
 MODULE_SPEC = spec("module", "", "module name; the node runs in /mrr/<module>", read_only=True,
                    pattern=MODULE_NAME_PATTERN)
 SPECS = (*params.parameter_specs(), *NODE_SPECS)     # every setting but the module name
@@ -145,11 +151,12 @@ class JointModuleNode(Node):
         self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat, clock=steady)
         self.create_timer(protocol.LIVELINESS_ASSERT_S, self._cmd_pub.assert_liveliness,
                           clock=steady)
-        # one control period after the last sample (reset by each), from the per-step wait
-        # set; cancelled while no samples are expected (before the first, once stale)
-        self._stale_timer = self.create_timer(self.core.control_period, self._check_stale,
+        # from the per-step wait set; cancelled while no samples are expected (before the
+        # first, once stale), started by the sample that ends that
+        self._stale_timer = self.create_timer(self._stale_check_period(), self._check_stale,
                                               clock=steady, callback_group=self.lean_group,
                                               autostart=False)
+        self._stale_watch = False        # whether the stale timer runs
         if self._state_file:
             self.create_timer(node.state_period, self._submit_state, clock=steady)
         # the writer thread's "flag on disk": announced from the per-step loop
@@ -179,6 +186,10 @@ class JointModuleNode(Node):
         return not self._pending
 
     # --- parameters -------------------------------------------------------------------
+    def _stale_check_period(self) -> float:
+        return max(self.core.control_period,
+                   STALE_CHECK_FRACTION * self.core.config.input.timeout)
+
     @staticmethod
     def _core_of(setup: NodeSetup) -> JointModuleCore:
         return JointModuleCore(setup.module, setup.trajectory, setup.control_period)
@@ -200,6 +211,7 @@ class JointModuleNode(Node):
         except ValueError as exc:
             kept = f"learned state not carried over ({exc})"
         self.core.continue_status(previous)
+        self._stale_timer.timer_period_ns = int(self._stale_check_period() * 1e9)
         self.get_logger().info("parameters changed (" + ", ".join(p.name for p in changed)
                                + f"): core rebuilt, {kept}")
         self._log_warnings()
@@ -245,7 +257,9 @@ class JointModuleNode(Node):
         t = ns_to_time(sec * NS_PER_S + nanosec)     # as protocol.from_stamp reads it
         now, last_wall, last_t = time.monotonic(), self._last_sample_wall, self.core.last_time
         self._last_sample_wall = now
-        self._stale_timer.reset()
+        if not self._stale_watch:
+            self._stale_watch = True
+            self._stale_timer.reset()
         if last_wall is not None and now - last_wall > HELD_SILENCE_S:
             self._held_watch = HELD_WATCH_SAMPLES
         if (self._held_watch and last_t is not None and not self.core.stale
@@ -314,6 +328,7 @@ class JointModuleNode(Node):
         """Safe state when measurements stop: zero command, diagnostics STALE."""
         if self._last_sample_wall is None or self.core.stale:
             self._stale_timer.cancel()
+            self._stale_watch = False
             return
         timeout = self.core.config.input.timeout
         if time.monotonic() - self._last_sample_wall > timeout:

@@ -105,7 +105,8 @@ def test_malformed_buffers_are_refused_counted_and_reported_not_answered():
             h.close()
 
 
-def test_missing_input_goes_stale_within_two_control_periods():
+def test_missing_input_goes_stale_within_a_twentieth_of_the_timeout():
+    """The README's promise: STALE at most 1.05 x input.timeout after the last sample."""
     timeout, period = 0.2, 0.001
     with ros_context() as (ctx, ex):
         h = Harness(ctx, ex, [Parameter("input.timeout", value=timeout)])
@@ -114,7 +115,7 @@ def test_missing_input_goes_stale_within_two_control_periods():
             last = time.monotonic()
             assert spin_until(ex, lambda: h.node.stale, timeout=5.0, step=0.0005)
             noticed = time.monotonic() - last
-            assert noticed <= timeout + 2 * period + 0.02   # executor wake-up slack
+            assert timeout < noticed <= 1.05 * timeout + period + 0.02   # + wake-up slack
             assert h.commands[-1].effort[0] == 0.0
             assert spin_until(ex, lambda: h.level() == DiagnosticStatus.STALE)
             h.send(0.001)
