@@ -311,7 +311,12 @@ class JointModuleNode(Node):
 
     def _publish_record(self, t: float, sec: int, nanosec: int, out, q: float,
                         tau_s: float) -> None:
-        """The residual record of this step, every ``record_period`` of simulated time."""
+        """The residual record of this step, every ``record_period`` of simulated time,
+        while a reader is matched (the stream is volatile: one that matches later gets
+        only what follows anyway, and building a record for nobody costs a step tens of
+        µs)."""
+        if not self._residual_pub.get_subscription_count():
+            return
         period = self.setup.node.record_period
         if period > 0.0 and self._record_t is not None and self._record_t <= t \
                 and t - self._record_t < period - RECORD_TOL_S:
