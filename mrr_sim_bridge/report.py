@@ -99,7 +99,9 @@ def compute_metrics(rec: Recorder, *, onsets: dict[str, list[float]],
     ``onset_kinds[name]``: the true class of each onset (``fault_onset_kinds``);
     ``classes[name]``: the module's own (time, class) of each detection, matched to
     ``detections_s`` within half a control period (``detection_classes``, 'unknown' where
-    the module named none).
+    the module named none). ``false_alarms``: the rising edges of the module's flag that
+    are neither the first one after one of its onsets (that one is the onset's detection,
+    however late: ``detection_latency_s``) nor within ``FALSE_ALARM_WINDOW_S`` after one.
     """
     armed_after = armed_after or {}
     t = rec.times
@@ -111,13 +113,15 @@ def compute_metrics(rec: Recorder, *, onsets: dict[str, list[float]],
         residual = rec.series(name, "residual")
         detections = _rising_edges(t, rec.series(name, "fault"))
         mod_onsets = onsets.get(name, [])
-        latencies = []
+        latencies, matched = [], set()
         for i, onset in enumerate(mod_onsets):
             end = mod_onsets[i + 1] if i + 1 < len(mod_onsets) else np.inf
             hit = [d for d in detections if onset <= d < end]
             latencies.append(hit[0] - onset if hit else None)
-        false_alarms = sum(1 for d in detections
-                           if not any(o <= d <= o + FALSE_ALARM_WINDOW_S for o in mod_onsets))
+            matched.update(hit[:1])
+        # the detection of an onset, however late, is counted once: as its latency
+        false_alarms = sum(1 for d in detections if d not in matched and not any(
+            o <= d <= o + FALSE_ALARM_WINDOW_S for o in mod_onsets))
         before = residual[(t < first_fault) & (t >= armed_after.get(name, 0.0))]
         max_before = _max_abs(before)
         k_hat, k_true = rec.series(name, "k_hat"), rec.series(name, "k_true")
