@@ -109,6 +109,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from itertools import islice
 
 from mrr_ftc_nodes.core.params import IsolationConfig, NominalModel
 
@@ -147,6 +148,9 @@ class FaultIsolator:
         self._hist: deque[tuple[float, float]] = deque(maxlen=self._n)   # (tau_s, d)
         self._ns = max(4, math.ceil(config.step_window / control_period))
         self._steps: deque[tuple] = deque(maxlen=2 * self._ns + 2)   # (dtau, d, qdot)
+        # d of the same samples alone: the step test's means are summed from it at C speed
+        # (the same left-to-right float sum as over the tuples, so the same result)
+        self._d_win: deque[float] = deque(maxlen=2 * self._ns + 2)
         self._moving = [0, 0]         # samples of _steps with qdot > and < moving_velocity
         self._var_j = math.nan        # EWMA of the second difference of tau_s, squared
         self._ewma = 1.0 - math.exp(-control_period / 1.0)
@@ -251,6 +255,8 @@ class FaultIsolator:
             moving[0] -= old > v
             moving[1] -= old < -v
         st.append((dtau, d, qdot))
+        d_win = self._d_win
+        d_win.append(d)
         moving[0] += qdot > v
         moving[1] += qdot < -v
         ns = self._ns
@@ -265,15 +271,15 @@ class FaultIsolator:
                     f"second differences of its reading beyond {NOISE_SIGMAS:g} x "
                     f"{math.sqrt(self._var_quiet):.3g} (its learned noise) while moving")
         k = ns + 1                              # the candidate jump sample
-        pts = list(st)
-        before = sum(x[1] for x in pts[1:k]) / (k - 1)
-        after = sum(x[1] for x in pts[k:]) / (len(pts) - k)
+        before = sum(islice(d_win, 1, k)) / (k - 1)
+        after = sum(islice(d_win, k, None)) / (len(d_win) - k)
         noise = self._change_noise(after - before)
         jump = st[k][0] - st[k - 1][0]
         kappa = self._kappa
         if (math.isnan(noise) or abs(jump) < JUMP_SIGMAS * math.sqrt(self._var_j)
                 or abs(jump) * kappa < 6.0 * noise):
             return ""
+        pts = list(st)
         # The jump must start the change: a real change of the link torque (a neighbour
         # braking, or its braked joint coming to rest, which moves d alike through the rotor
         # coupling) reaches the sensor through the link's compliance over several samples,
@@ -340,6 +346,7 @@ class FaultIsolator:
 
     def _clear_steps(self) -> None:
         self._steps.clear()
+        self._d_win.clear()
         self._moving = [0, 0]
         self._large.clear()
         self._n_large = 0
