@@ -21,8 +21,9 @@ unbalanced command), while elsewhere the fault-free residual is an order of magn
 
 * a **K_tau channel**: the module's own effectiveness estimate (``core/health.py``, a
   least-squares fit of the motor equation with the coupling absorbed in its inertia term)
-  below ``k_threshold`` (0 = off). It integrates over its 1.5 s forgetting window, so it sees
-  a mild fault that the residual, a derivative-like signal, only shows near its threshold.
+  below ``k_threshold`` (0 = off), judged from ``K_CHANNEL_AFTER_S`` after arming (the estimate's
+  start transient). It integrates over its 1.5 s forgetting window, so it sees a mild fault
+  that the residual, a derivative-like signal, only shows near its threshold.
 
 A fault is declared when any channel is above its threshold for ``confirm_samples``
 consecutive samples. With only ``threshold`` given (the other terms 0), the envelope test is
@@ -71,6 +72,29 @@ from mrr_ftc_nodes.core.params import DetectorConfig
 
 OFF = Envelope(math.inf, 0.0)
 GUARD_AFTER_S = 1.0   # the K_tau guard of commissioning starts after this much motion [s]
+# The K_tau channel is judged from this long after arming: the estimate starts from its
+# prior and reads low for about its 1.5 s forgetting window (a Section V tip module: 0.69 at
+# arming, 0.84 after 1 s). A learned threshold starts later anyway (after commissioning);
+# one set by hand from here.
+# (Isolation's K_tau-above-one rule starts after 1 s: the transient reads low, not high.)
+K_CHANNEL_AFTER_S = 1.5
+
+
+class StickIndicator:
+    """The stick indicator z of the envelope test (see the module docstring): 1 while the
+    joint is stuck, held and decayed with ``stick_memory`` once it moves again."""
+
+    def __init__(self, stick_speed: float, stick_memory: float):
+        self._inv_vs = 1.0 / stick_speed
+        self._memory = stick_memory
+        self.z = 0.0
+
+    def update(self, dt: float, qdot: float) -> float:
+        x = qdot * self._inv_vs
+        stuck = math.exp(-x * x)
+        held = self.z * math.exp(-dt / self._memory) if dt > 0.0 else self.z
+        self.z = stuck if stuck > held else held
+        return self.z
 
 
 class FaultDetector:
@@ -87,8 +111,7 @@ class FaultDetector:
         self._below_since: float | None = None
         self._armed_at: float | None = None
         self._last_t = -math.inf
-        self._z = 0.0
-        self._inv_vs = 1.0 / config.stick_speed
+        self._stick = StickIndicator(config.stick_speed, config.stick_memory)
         self.learner: EnvelopeLearner | None = None
         if config.auto:
             self.learner = EnvelopeLearner(
@@ -179,10 +202,7 @@ class FaultDetector:
             self._armed_at = t + cfg.arm_delay
         self._last_t = t
         self.residual = residual
-        x = qdot * self._inv_vs
-        stuck = math.exp(-x * x)
-        held = self._z * math.exp(-dt / cfg.stick_memory) if dt > 0.0 else self._z
-        z = self._z = stuck if stuck > held else held
+        z = self._stick.update(dt, qdot)
         if t < self._armed_at:
             self.statistic = 0.0
             return False
@@ -200,7 +220,7 @@ class FaultDetector:
         thr_r = self.residual_envelope.at(z)
         thr_e = self.tracking_envelope.at(z)
         a_r, a_e = abs(residual), abs(q_e)
-        k_thr = self.k_threshold
+        k_thr = self.k_threshold if t >= self._armed_at + K_CHANNEL_AFTER_S else 0.0
         self.statistic = max(a_r / thr_r, a_e / thr_e,
                              (1.0 - k_hat) / (1.0 - k_thr) if k_thr > 0.0 else 0.0)
         if a_r > thr_r or a_e > thr_e or k_hat < k_thr:

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from mrr_ftc_nodes.core.commissioning import EnvelopeLearner
-from mrr_ftc_nodes.core.detector import FaultDetector
+from mrr_ftc_nodes.core.detector import K_CHANNEL_AFTER_S, FaultDetector
 from mrr_ftc_nodes.core.params import ConfigError, DetectorConfig, build_module_config
 
 DT = 0.001
@@ -44,7 +44,11 @@ def test_tracking_error_and_k_hat_channels_each_raise_the_flag():
     assert not det.update(0.0, 0.0, 1.0, 0.9e-3, 0.81)
     assert det.update(DT, 0.0, 1.0, 1.1e-3, 0.81)
     det = FaultDetector(DetectorConfig(**cfg))
-    assert det.update(0.0, 0.0, 1.0, 0.0, 0.79)
+    # the K_tau channel is judged from K_CHANNEL_AFTER_S after arming (the estimate's start
+    # transient reads low)
+    assert not det.update(0.0, 0.0, 1.0, 0.0, 0.79)
+    assert not det.update(K_CHANNEL_AFTER_S - DT, 0.0, 1.0, 0.0, 0.79)
+    assert det.update(K_CHANNEL_AFTER_S, 0.0, 1.0, 0.0, 0.79)
 
 
 def test_learner_takes_the_margins_over_the_window():
