@@ -12,10 +12,26 @@ The threshold of module i is ``margin x max over variants of max |e_i|`` over th
 its detector is armed. The default margin 1.6 is the 1.5 the targets ask for plus room for
 what the variants did not cover (a run that is not one of the variants, a last-bit change of
 the numerics); a smaller one trades false alarms for latency.
+
+The same runs also give each module's **envelope** (``envelopes`` in the record), the test a
+module of ``method: envelope`` (the default) applies: the residual and tracking-error channel
+fits of :mod:`mrr_ftc_nodes.core.commissioning` taken over every armed sample of every
+variant instead of a commissioning window, merged (the largest value per stick bin), with the
+module's own commissioning margins (``detector.commissioning_*``: 1.6 for the residual, 2
+for the tracking error, 3 for the stick terms). The single ``thresholds`` value is the
+paper's test (``method: threshold``): one threshold over stick and motion alike, so it sits
+at the stick peaks; the envelope's ``threshold`` is the level away from stick (7 times lower
+in Section VI). Choices: the stick lines are kept rising or flat (the parameters are >= 0;
+self-commissioning may learn a falling tracking line toward a stick level it saw,
+calibration keeps the moving level there); the K_tau channel stays off: a threshold from
+these runs flagged a healthy Section V module at 1.75 s whose base neighbour the bridge had
+braked (test_bridge_core.py), because the estimate absorbs the coupling, which no variant
+changes that way.
 """
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -24,6 +40,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from mrr_ftc_nodes.core.commissioning import ChannelFit
+from mrr_ftc_nodes.core.detector import StickIndicator
 from mrr_sim_bridge import runner
 from mrr_sim_bridge import scenario as scenario_mod
 
@@ -66,17 +84,60 @@ def variants(raw: dict, *, seeds: int = 2, noise_scale: float = 3.0,
     return out
 
 
-def _max_residuals(variant: Variant) -> dict[str, float]:
+@dataclass
+class ModuleFit:
+    """What one module showed in fault-free runs: its largest armed |residual| and the
+    channel fits of the envelope."""
+
+    max_residual: float
+    residual: ChannelFit
+    tracking: ChannelFit
+
+    def merge(self, other: ModuleFit) -> ModuleFit:
+        def both(a: ChannelFit, b: ChannelFit) -> ChannelFit:
+            fit = ChannelFit()
+            fit.moving = max(a.moving, b.moving)
+            fit.stick = [max(x, y) for x, y in zip(a.stick, b.stick, strict=True)]
+            return fit
+        return ModuleFit(max(self.max_residual, other.max_residual),
+                         both(self.residual, other.residual),
+                         both(self.tracking, other.tracking))
+
+
+def _fits(variant: Variant) -> dict[str, ModuleFit]:
     scen = scenario_mod.from_dict(variant.raw)
-    result = runner.run(scen)
+    result = runner.run(scen, plots=False)
     rec = result.recorder
     t = rec.times
     out = {}
     for m in scen.modules:
-        name = m.hardware.name
-        armed = t >= m.config.detector.arm_delay
-        out[name] = float(np.max(np.abs(rec.series(name, "residual")[armed])))
+        name, det = m.hardware.name, m.config.detector
+        residual = rec.series(name, "residual")
+        q_e = rec.series(name, "q") - rec.series(name, "q_d")
+        qdot = rec.series(name, "qdot")
+        armed = t >= det.arm_delay
+        fit = ModuleFit(float(np.max(np.abs(residual[armed]))), ChannelFit(), ChannelFit())
+        stick = StickIndicator(det.stick_speed, det.stick_memory)
+        last = None
+        for k in range(t.size):        # the detector's own z, sample by sample
+            z = stick.update(0.0 if last is None else t[k] - last, float(qdot[k]))
+            last = t[k]
+            if armed[k]:
+                fit.residual.add(float(residual[k]), z)
+                fit.tracking.add(float(q_e[k]), z)
+        out[name] = fit
     return out
+
+
+def envelope_settings(fit: ModuleFit, det) -> dict[str, float]:
+    """Detector settings of ``method: envelope`` from a module's merged fit, with its
+    commissioning margins (``det``: its DetectorConfig)."""
+    res = fit.residual.envelope(det.commissioning_margin, det.commissioning_stick_margin)
+    trk = fit.tracking.envelope(det.commissioning_tracking_margin,
+                                det.commissioning_stick_margin)
+    return {"threshold": round_up(res.c0), "stick_threshold": round_up(max(0.0, res.c1)),
+            "tracking_threshold": round_up(trk.c0),
+            "tracking_stick_threshold": round_up(max(0.0, trk.c1))}
 
 
 def round_up(x: float, digits: int = 6) -> float:
@@ -92,23 +153,28 @@ def calibrate(raw: dict, *, margin: float = DEFAULT_MARGIN, workers: int = 2,
     """Run the variants and return the calibration record (thresholds included)."""
     if not margin >= 1.0:
         raise scenario_mod.ConfigError(f"margin: must be >= 1, got {margin!r}")
-    scenario_mod.from_dict(fault_free(raw))  # validate before spending minutes
+    scen = scenario_mod.from_dict(fault_free(raw))  # validate before spending minutes
     runs = variants(raw, **variant_options)
     with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
-        maxima = list(pool.map(_max_residuals, runs))
+        fits = list(pool.map(_fits, runs))
     names = [m["name"] for m in raw["modules"]]
-    per_module = {n: {v.name: mx[n] for v, mx in zip(runs, maxima, strict=True)}
+    per_module = {n: {v.name: f[n].max_residual for v, f in zip(runs, fits, strict=True)}
                   for n in names}
+    merged = {n: functools.reduce(ModuleFit.merge, (f[n] for f in fits)) for n in names}
+    detectors = {m.hardware.name: m.config.detector for m in scen.modules}
     return {
         "scenario": raw["name"],
         "margin": margin,
         "variants": [v.name for v in runs],
         "max_fault_free_residual_rad_s": per_module,
         "thresholds": {n: round_up(margin * max(per_module[n].values())) for n in names},
+        "envelopes": {n: envelope_settings(merged[n], detectors[n]) for n in names},
     }
 
 
 def write(record: dict, path: Path) -> None:
     header = ("# Detector thresholds from fault-free runs, written by `mrr calibrate`.\n"
-              "# threshold = margin x the largest |residual| over all variants.\n")
+              "# thresholds: margin x the largest |residual| over all variants (the paper's\n"
+              "# test, method: threshold); envelopes: the envelope test's settings over the\n"
+              "# same runs (method: envelope, the default; mrr_sim_bridge/calibration.py).\n")
     Path(path).write_text(header + yaml.safe_dump(record, sort_keys=False))

@@ -90,12 +90,16 @@ def compute_metrics(rec: Recorder, *, onsets: dict[str, list[float]],
                     wall_time: float, armed_after: dict[str, float] | None = None,
                     extra: dict | None = None,
                     onset_kinds: dict[str, list[str]] | None = None,
-                    classes: dict[str, list[tuple[float, str]]] | None = None) -> dict:
+                    classes: dict[str, list[tuple[float, str]]] | None = None,
+                    threshold_series: dict[str, np.ndarray] | None = None) -> dict:
     """The ``metrics.json`` mapping for a recorded run.
 
     ``max_abs_residual_before_first_fault_rad_s`` (and ``residual_margin``, threshold over
     it) is taken over the samples where the module's detector is armed, i.e. from
-    ``armed_after[name]`` seconds on, up to the first fault onset on any module.
+    ``armed_after[name]`` seconds on, up to the first fault onset on any module. Where
+    ``threshold_series[name]`` gives the module's residual threshold at every sample (an
+    envelope raised near stick), ``residual_margin`` is the smallest ratio of that to |e|
+    over the same samples.
     ``onset_kinds[name]``: the true class of each onset (``fault_onset_kinds``);
     ``classes[name]``: the module's own (time, class) of each detection, matched to
     ``detections_s`` within half a control period (``detection_classes``, 'unknown' where
@@ -122,8 +126,15 @@ def compute_metrics(rec: Recorder, *, onsets: dict[str, list[float]],
         # the detection of an onset, however late, is counted once: as its latency
         false_alarms = sum(1 for d in detections if d not in matched and not any(
             o <= d <= o + FALSE_ALARM_WINDOW_S for o in mod_onsets))
-        before = residual[(t < first_fault) & (t >= armed_after.get(name, 0.0))]
+        judged = (t < first_fault) & (t >= armed_after.get(name, 0.0))
+        before = residual[judged]
         max_before = _max_abs(before)
+        margin = (thresholds[name] / max_before) if max_before else None
+        series = (threshold_series or {}).get(name)
+        if series is not None and max_before:
+            e, thr = np.abs(before), series[judged]
+            keep = np.isfinite(e) & np.isfinite(thr) & (e > 0.0)
+            margin = float(np.min(thr[keep] / e[keep])) if keep.any() else None
         k_hat, k_true = rec.series(name, "k_hat"), rec.series(name, "k_true")
         k_err_5s = []
         for onset in mod_onsets:
@@ -141,7 +152,7 @@ def compute_metrics(rec: Recorder, *, onsets: dict[str, list[float]],
             "max_abs_tracking_error_last_5s_rad": _max_abs(err[t >= t[-1] - 5.0]),
             "threshold_rad_s": threshold,
             "max_abs_residual_before_first_fault_rad_s": max_before,
-            "residual_margin": (threshold / max_before) if max_before else None,
+            "residual_margin": margin,
             "fault_onsets_s": mod_onsets,
             "detections_s": detections,
             "detection_latency_s": latencies,

@@ -19,12 +19,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
+from mrr_ftc_nodes.core.detector import StickIndicator
 from mrr_ftc_nodes.core.module import JointModuleCore
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_sim_bridge import closed_loop
 from mrr_sim_bridge.closed_loop import StepGrid
 from mrr_sim_bridge.loss import LossChannel
-from mrr_sim_bridge.report import Recorder, compute_metrics, write_outputs
+from mrr_sim_bridge.report import QDOT, Recorder, compute_metrics, write_outputs
 from mrr_sim_bridge.scenario import Scenario
 
 
@@ -58,6 +61,26 @@ def learned_thresholds(scenario: Scenario, cores: list[JointModuleCore]) -> dict
     """Each module's residual threshold away from stick as its detector holds it at the end
     of a run (the learned one with ``threshold: auto``; NaN if it never finished)."""
     return {n: c.detector.threshold for n, c in zip(scenario.names, cores, strict=True)}
+
+
+def threshold_series(rec: Recorder, cores: list[JointModuleCore]) -> dict[str, np.ndarray]:
+    """Each module's residual threshold at every recorded sample, for the modules whose
+    envelope is raised near stick (the final envelope at the detector's own stick indicator
+    of the recorded velocity); the others keep their single threshold."""
+    out = {}
+    t = rec.times
+    for name, core in zip(rec.names, cores, strict=True):
+        det = core.detector
+        env = det.residual_envelope
+        if not (env.c1 > 0.0 and math.isfinite(env.c0)):
+            continue
+        stick = StickIndicator(det.config.stick_speed, det.config.stick_memory)
+        qdot = rec.series(name, QDOT)
+        z = np.empty(t.size)
+        for k in range(t.size):
+            z[k] = stick.update(t[k] - t[k - 1] if k else 0.0, float(qdot[k]))
+        out[name] = env.c0 + env.c1 * z
+    return out
 
 
 def armed_after_of(scenario: Scenario) -> dict[str, float]:
@@ -128,7 +151,8 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
                               onset_kinds={n: [k for _, k in scenario.fault_onset_kinds(n)]
                                            for n in names},
                               classes={n: list(c.isolation.detections)
-                                       for n, c in zip(names, cores, strict=True)})
+                                       for n, c in zip(names, cores, strict=True)},
+                              threshold_series=threshold_series(rec, cores))
     paths: list[Path] = []
     if out is not None:
         every = max(1, round(scenario.control_rate / csv_rate)) if csv_rate > 0 else 1

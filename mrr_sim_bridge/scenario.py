@@ -289,6 +289,11 @@ def _hardware(m: Mapping[str, Any], path: str) -> ModuleHardware:
     return schema.build_group(ModuleHardware, {k: v for k, v in m.items() if k in fields}, path)
 
 
+# detector settings a thresholds file's ``envelopes`` may set (mrr_sim_bridge/calibration.py)
+ENVELOPE_SETTINGS = ("threshold", "stick_threshold", "tracking_threshold",
+                     "tracking_stick_threshold", "k_threshold")
+
+
 def _apply_thresholds(raw: dict) -> None:
     path = Path(raw["thresholds_file"])
     try:
@@ -298,12 +303,31 @@ def _apply_thresholds(raw: dict) -> None:
     thresholds = record.get("thresholds") if isinstance(record, dict) else None
     if not isinstance(thresholds, dict):
         raise ConfigError(f"thresholds_file: {path} has no 'thresholds' mapping")
+    envelopes = record.get("envelopes", {})
+    if not isinstance(envelopes, dict):
+        raise ConfigError(f"thresholds_file: {path}: 'envelopes' must be a mapping")
     by_name = {m["name"]: m for m in raw["modules"]}
-    for name, value in thresholds.items():
+    for name in [*thresholds, *envelopes]:
         if name not in by_name:
             raise ConfigError(f"thresholds_file: {path} names module {name!r}, not in the "
                               f"scenario ({', '.join(by_name)})")
-        by_name[name].setdefault("detector", {})["threshold"] = value
+    for name, module in by_name.items():
+        detector = module.setdefault("detector", {})
+        envelope = envelopes.get(name)
+        # the envelope test (the default method) takes the calibrated envelope where the
+        # file has one; the paper's test, and a file from before envelopes, the threshold
+        if envelope is not None and detector.get("method", "envelope") == "envelope":
+            if not isinstance(envelope, dict):
+                raise ConfigError(f"thresholds_file: {path}: envelopes.{name} must be a "
+                                  "mapping of detector settings")
+            unknown = sorted(set(envelope) - set(ENVELOPE_SETTINGS))
+            if unknown:
+                raise ConfigError(f"thresholds_file: {path}: envelopes.{name}: unknown "
+                                  f"setting {unknown[0]!r} (allowed: "
+                                  f"{', '.join(ENVELOPE_SETTINGS)})")
+            detector.update(envelope)
+        elif name in thresholds:
+            detector["threshold"] = thresholds[name]
 
 
 def from_dict(raw: Mapping[str, Any]) -> Scenario:

@@ -1,5 +1,8 @@
 # Detector thresholds from fault-free runs, written by `mrr calibrate`.
-# threshold = margin x the largest |residual| over all variants.
+# thresholds: margin x the largest |residual| over all variants (the paper's
+# test, method: threshold); envelopes: the envelope test's settings over the
+# same runs (method: envelope, the default; mrr_sim_bridge/calibration.py).
+overrides: []
 scenario: paper_sec5
 margin: 1.6
 variants:
@@ -31,3 +34,19 @@ thresholds:
   m1: 0.00980322
   m2: 0.020933
   m3: 0.0357248
+envelopes:
+  m1:
+    threshold: 0.00934995
+    stick_threshold: 0.167684
+    tracking_threshold: 0.000326093
+    tracking_stick_threshold: 0.00336607
+  m2:
+    threshold: 0.0181281
+    stick_threshold: 0.323342
+    tracking_threshold: 0.000340983
+    tracking_stick_threshold: 0.00348998
+  m3:
+    threshold: 0.0348605
+    stick_threshold: 0.621683
+    tracking_threshold: 0.000340983
+    tracking_stick_threshold: 0.00340583

@@ -1,5 +1,7 @@
 # Detector thresholds from fault-free runs, written by `mrr calibrate`.
-# threshold = margin x the largest |residual| over all variants.
+# thresholds: margin x the largest |residual| over all variants (the paper's
+# test, method: threshold); envelopes: the envelope test's settings over the
+# same runs (method: envelope, the default; mrr_sim_bridge/calibration.py).
 overrides:
 - control_rate=100
 - modules.*.controller.lam=50
@@ -34,3 +36,19 @@ thresholds:
   m1: 0.0174153
   m2: 0.0350704
   m3: 0.0600487
+envelopes:
+  m1:
+    threshold: 0.00971936
+    stick_threshold: 0.312809
+    tracking_threshold: 0.000739356
+    tracking_stick_threshold: 0.0100444
+  m2:
+    threshold: 0.0183059
+    stick_threshold: 0.323371
+    tracking_threshold: 0.000723776
+    tracking_stick_threshold: 0.00730114
+  m3:
+    threshold: 0.03523
+    stick_threshold: 0.621031
+    tracking_threshold: 0.000685427
+    tracking_stick_threshold: 0.0070974

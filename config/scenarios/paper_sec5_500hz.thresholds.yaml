@@ -1,5 +1,9 @@
 # Detector thresholds from fault-free runs, written by `mrr calibrate`.
-# threshold = margin x the largest |residual| over all variants.
+# thresholds: margin x the largest |residual| over all variants (the paper's
+# test, method: threshold); envelopes: the envelope test's settings over the
+# same runs (method: envelope, the default; mrr_sim_bridge/calibration.py).
+overrides:
+- control_rate=500
 scenario: paper_sec5
 margin: 1.6
 variants:
@@ -31,3 +35,19 @@ thresholds:
   m1: 0.0102612
   m2: 0.023056
   m3: 0.0372639
+envelopes:
+  m1:
+    threshold: 0.00931057
+    stick_threshold: 0.16758
+    tracking_threshold: 0.000332085
+    tracking_stick_threshold: 0.00345223
+  m2:
+    threshold: 0.0180347
+    stick_threshold: 0.323316
+    tracking_threshold: 0.000345267
+    tracking_stick_threshold: 0.00351215
+  m3:
+    threshold: 0.0347698
+    stick_threshold: 0.625546
+    tracking_threshold: 0.000341672
+    tracking_stick_threshold: 0.00343836

@@ -39,3 +39,19 @@ def test_a_flag_within_a_second_of_the_onset_after_its_detection_is_not_counted(
 def test_a_module_without_onset_counts_every_rising_edge():
     m = metrics_of([(1.0, 2.0), (4.0, 10.0)], onsets=[])
     assert m["detection_latency_s"] == [] and m["false_alarms"] == 2
+
+
+def test_the_residual_margin_follows_a_threshold_raised_near_stick():
+    t = np.arange(0.0, 1.0, 0.01)
+    rec = Recorder(["m1"], t.size)
+    residual = np.where(np.arange(t.size) == 50, 0.5, 0.01)      # one stick peak
+    for tk, e in zip(t, residual, strict=True):
+        row = {ch: 0.0 for ch in CHANNELS} | {"residual": e, "k_true": 1.0, "k_hat": 1.0}
+        rec.add(float(tk), {"m1": [row[ch] for ch in CHANNELS]})
+    thr = np.where(np.arange(t.size) == 50, 1.0, 0.016)          # the envelope there: 1.0
+    common = dict(onsets={"m1": []}, thresholds={"m1": 0.016}, duration=1.0,
+                  control_rate=100.0, wall_time=1.0)
+    single = compute_metrics(rec, **common)["m1"]["residual_margin"]
+    raised = compute_metrics(rec, **common, threshold_series={"m1": thr})["m1"]
+    assert abs(single - 0.016 / 0.5) < 1e-12              # the single value sits below the peak
+    assert abs(raised["residual_margin"] - 1.6) < 1e-12   # 0.016 / 0.01 away from it, 2 at it

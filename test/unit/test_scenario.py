@@ -4,6 +4,7 @@ import re
 from pathlib import Path
 
 import pytest
+import yaml
 
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_sim_bridge import scenario
@@ -35,6 +36,44 @@ def test_thresholds_file_replaces_inline_thresholds():
     inline = scenario.from_dict({k: v for k, v in base().items() if k != "thresholds_file"})
     assert [m.config.detector.threshold for m in inline.modules] == [0.01, 0.02, 0.02]
     assert [m.config.detector.threshold for m in scen.modules] != [0.01, 0.02, 0.02]
+
+
+def thresholds_file(tmp_path, record):
+    path = tmp_path / "t.thresholds.yaml"
+    path.write_text(yaml.safe_dump(record))
+    raw = base()
+    raw["thresholds_file"] = str(path)
+    return raw
+
+
+ENVELOPE = {"threshold": 0.004, "stick_threshold": 0.2, "tracking_threshold": 3e-4,
+            "tracking_stick_threshold": 3e-3}
+
+
+def test_a_thresholds_file_envelope_goes_to_envelope_modules_its_threshold_to_the_paper_test(
+        tmp_path):
+    raw = thresholds_file(tmp_path, {
+        "thresholds": {"m1": 0.011, "m2": 0.022, "m3": 0.033},
+        "envelopes": {"m1": ENVELOPE, "m2": ENVELOPE}})
+    raw["modules"][1].setdefault("detector", {})["method"] = "threshold"
+    d1, d2, d3 = (m.config.detector for m in scenario.from_dict(raw).modules)
+    assert (d1.threshold, d1.stick_threshold, d1.tracking_threshold,
+            d1.tracking_stick_threshold) == (0.004, 0.2, 3e-4, 3e-3)
+    assert (d2.threshold, d2.stick_threshold, d2.tracking_threshold) == (0.022, 0.0, 0.0)
+    assert (d3.threshold, d3.stick_threshold) == (0.033, 0.0)      # no envelope for m3
+
+
+@pytest.mark.parametrize("envelopes, message", [
+    ({"m1": {**ENVELOPE, "gain": 2.0}}, "envelopes.m1: unknown setting 'gain'"),
+    ({"m9": ENVELOPE}, "names module 'm9', not in the scenario"),
+    ({"m1": 0.004}, "envelopes.m1 must be a mapping"),
+    ({"m1": {**ENVELOPE, "stick_threshold": -1.0}}, "modules[0].detector.stick_threshold"),
+])
+def test_a_bad_thresholds_file_envelope_is_refused_naming_it(tmp_path, envelopes, message):
+    raw = thresholds_file(tmp_path, {"thresholds": {"m1": 0.01}, "envelopes": envelopes})
+    with pytest.raises(ConfigError) as err:
+        scenario.from_dict(raw)
+    assert message in str(err.value)
 
 
 def edit(path, value):
