@@ -322,7 +322,7 @@ class JointModuleNode(Node):
                 and t - self._record_t < period - RECORD_TOL_S:
             return
         self._record_t = t
-        values = {"residual": out.residual, "threshold": self.core.detector.threshold,
+        values = {"residual": out.residual, "threshold": self.core.detector.residual_threshold,
                   "k_hat": out.k_hat, "q_d": out.q_d, "q": q, "tau_c": out.tau_c,
                   "tau_s": tau_s, "fault": float(out.fault)}
         self._residual_pub.publish(self._record_bytes.pack(

@@ -21,13 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from mrr_ftc_nodes.core.detector import StickIndicator
 from mrr_ftc_nodes.core.module import JointModuleCore
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_sim_bridge import closed_loop
 from mrr_sim_bridge.closed_loop import StepGrid
 from mrr_sim_bridge.loss import LossChannel
-from mrr_sim_bridge.report import QDOT, Recorder, compute_metrics, write_outputs
+from mrr_sim_bridge.report import Recorder, compute_metrics, write_outputs
 from mrr_sim_bridge.scenario import Scenario
 
 
@@ -63,26 +62,6 @@ def learned_thresholds(scenario: Scenario, cores: list[JointModuleCore]) -> dict
     return {n: c.detector.threshold for n, c in zip(scenario.names, cores, strict=True)}
 
 
-def threshold_series(rec: Recorder, cores: list[JointModuleCore]) -> dict[str, np.ndarray]:
-    """Each module's residual threshold at every recorded sample, for the modules whose
-    envelope is raised near stick (the final envelope at the detector's own stick indicator
-    of the recorded velocity); the others keep their single threshold."""
-    out = {}
-    t = rec.times
-    for name, core in zip(rec.names, cores, strict=True):
-        det = core.detector
-        env = det.residual_envelope
-        if not (env.c1 > 0.0 and math.isfinite(env.c0)):
-            continue
-        stick = StickIndicator(det.config.stick_speed, det.config.stick_memory)
-        qdot = rec.series(name, QDOT)
-        z = np.empty(t.size)
-        for k in range(t.size):
-            z[k] = stick.update(t[k] - t[k - 1] if k else 0.0, float(qdot[k]))
-        out[name] = env.c0 + env.c1 * z
-    return out
-
-
 def armed_after_of(scenario: Scenario) -> dict[str, float]:
     return {m.hardware.name: m.config.detector.arm_delay for m in scenario.modules}
 
@@ -108,6 +87,8 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
     cores = build_cores(scenario)
     names = scenario.names
     rec = Recorder(names, StepGrid(scenario).n_steps)
+    # each module's residual threshold at each step (raised near stick), as its record says
+    tested = {n: np.full(StepGrid(scenario).n_steps, np.nan) for n in names}
     loss = LossChannel(scenario.message_loss, names)
     held = [0.0] * len(names)                  # command on each actuator
     last = [(0.0, 0.0, 1.0)] * len(names)      # residual, flag, k_hat of each module's last step
@@ -124,6 +105,7 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
             else:
                 o = core.step(t, s.q, s.qdot, s.tau_s)
                 q_d, last[i] = o.q_d, (o.residual, float(o.fault), o.k_hat)
+                tested[names[i]][k] = core.detector.residual_threshold
                 if not lost.command:
                     held[i] = o.tau_c
             row[names[i]] = (s.q, q_d, last[i][0], last[i][1], held[i], s.tau_s,
@@ -152,7 +134,7 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
                                            for n in names},
                               classes={n: list(c.isolation.detections)
                                        for n, c in zip(names, cores, strict=True)},
-                              threshold_series=threshold_series(rec, cores))
+                              threshold_series={n: v[:rec.size] for n, v in tested.items()})
     paths: list[Path] = []
     if out is not None:
         every = max(1, round(scenario.control_rate / csv_rate)) if csv_rate > 0 else 1

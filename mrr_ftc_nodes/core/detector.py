@@ -106,6 +106,9 @@ class FaultDetector:
         self.detections: list[float] = []
         self.resets: list[float | None] = []     # times of accepted acknowledgements
         self.residual: float | None = None       # the last residual evaluated
+        # the residual's threshold at the last sample (raised near stick; NaN while the
+        # test is not applied: before arming, while commissioning)
+        self.residual_threshold = math.nan
         self.statistic = 0.0
         self._above = 0
         self._below_since: float | None = None
@@ -205,9 +208,11 @@ class FaultDetector:
         z = self._stick.update(dt, qdot)
         if t < self._armed_at:
             self.statistic = 0.0
+            self.residual_threshold = math.nan
             return False
         learner = self.learner
         if learner is not None:
+            self.residual_threshold = math.nan
             guarding = learner.motion_time >= GUARD_AFTER_S and not self.fault
             self.statistic = ((1.0 - k_hat) / (1.0 - cfg.commissioning_k_guard) if guarding
                               else 0.0)
@@ -217,7 +222,7 @@ class FaultDetector:
             if learner.add(dt, residual, q_e, qdot, z, k_hat):
                 self._arm_learned()
             return self._below_threshold(t)
-        thr_r = self.residual_envelope.at(z)
+        thr_r = self.residual_threshold = self.residual_envelope.at(z)
         thr_e = self.tracking_envelope.at(z)
         a_r, a_e = abs(residual), abs(q_e)
         k_thr = self.k_threshold if t >= self._armed_at + K_CHANNEL_AFTER_S else 0.0

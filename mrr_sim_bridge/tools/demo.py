@@ -296,7 +296,7 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
         result.metrics = report.compute_metrics(
             rec, onsets=onsets, thresholds=thresholds, duration=scen.duration,
             control_rate=scen.control_rate, wall_time=wall,
-            armed_after=runner.armed_after_of(scen),
+            armed_after=runner.armed_after_of(scen), threshold_series=steps.threshold_series(),
             extra={"scenario": scen.name, "mode": f"ros_{plan.mode}_processes",
                    "killed": {"module": plan.kill_module, "at_s": plan.kill_at,
                               "restarted_at_s": plan.restart_at, "policy": plan.policy},

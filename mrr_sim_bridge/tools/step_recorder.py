@@ -13,6 +13,7 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 from mcap.reader import make_reader
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -30,6 +31,7 @@ class StepRecorder:
     def __init__(self, node: Node | None, modules: Sequence[str], callback_group=None):
         self.modules = tuple(modules)
         self.rows: dict[int, dict[str, tuple]] = {}
+        self.thresholds: dict[int, dict[str, float]] = {}   # the residual's, at each step
         self.counts = dict.fromkeys(self.modules, 0)
         self._layout = {name: cdr.JointStateDecoder(name, protocol.RESIDUAL_FIELDS,
                                                     len(protocol.RESIDUAL_FIELDS))
@@ -57,6 +59,7 @@ class StepRecorder:
         key = msg.sec * NS_PER_S + msg.nanosec
         if v["fault"] > 0.5 and module not in self.fault_since:
             self.fault_since[module] = ns_to_time(key)
+        self.thresholds.setdefault(key, {})[module] = v["threshold"]
         self.rows.setdefault(key, {})[module] = (
             v["q"], v["q_d"], v["residual"], v["fault"], v["tau_c"], v["tau_s"], math.nan,
             v["k_hat"])
@@ -85,6 +88,14 @@ class StepRecorder:
                 values[name] = sample[:6] + (k_true[name],) + sample[7:]
             rec.add(t, values)
         return rec
+
+
+    def threshold_series(self) -> dict[str, np.ndarray]:
+        """Each module's residual threshold at every recorded step (the rows of
+        :meth:`to_recorder`; NaN where it did not answer or did not test)."""
+        keys = sorted(self.rows)
+        return {name: np.array([self.thresholds[k].get(name, math.nan) for k in keys])
+                for name in self.modules}
 
 
 def from_mcap(path: Path | str, modules: Sequence[str]) -> StepRecorder:

@@ -163,3 +163,14 @@ def test_tracking_envelope_falls_at_most_to_the_moving_level_over_the_stick_marg
     tracking = _learn_tracking(3e-4, 1e-5, 1.0)
     assert tracking.c0 == pytest.approx(6e-4)
     assert tracking.at(1.0) == pytest.approx(6e-4 / 3.0)
+
+
+def test_the_residual_threshold_of_each_sample_is_raised_near_stick():
+    det = FaultDetector(DetectorConfig(threshold=0.01, stick_threshold=0.2, arm_delay=0.1))
+    det.update(0.0, 0.0, 1.0)
+    assert math.isnan(det.residual_threshold)                # not armed yet
+    det.update(0.1, 0.0, 0.0)                                # stuck: z = 1
+    assert det.residual_threshold == pytest.approx(0.21)
+    for k in range(1, 400):                                  # moving for 0.4 s: z decays
+        det.update(0.1 + k * DT, 0.0, 1.0)
+    assert det.residual_threshold == pytest.approx(0.01, abs=1e-6)
