@@ -20,12 +20,13 @@ variant instead of a commissioning window, merged (the largest value per stick b
 module's own commissioning margins (``detector.commissioning_*``: 1.6 for the residual, 2
 for the tracking error, 3 for the stick terms). The single ``thresholds`` value is the
 paper's test (``method: threshold``): one threshold over stick and motion alike, so it sits
-at the stick peaks; the envelope's ``threshold`` is the level away from stick (7 times lower
-in Section VI). Choices: the stick lines are kept rising or flat (the parameters are >= 0;
+at the stick peaks; the envelope's ``threshold`` is the level away from stick, several times
+lower where the stick peaks dominate the fault-free residual (Section VI; README, Fixed
+thresholds). Choices: the stick lines are kept rising or flat (the parameters are >= 0;
 self-commissioning may learn a falling tracking line toward a stick level it saw,
 calibration keeps the moving level there); the K_tau channel stays off: a threshold from
-these runs flagged a healthy Section V module at 1.75 s whose base neighbour the bridge had
-braked (test_bridge_core.py), because the estimate absorbs the coupling, which no variant
+these runs flagged a healthy Section V module whose base neighbour the bridge had braked
+(test_bridge_core.py), because the estimate absorbs the coupling, which no variant
 changes that way.
 """
 from __future__ import annotations

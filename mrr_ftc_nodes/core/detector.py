@@ -73,9 +73,8 @@ from mrr_ftc_nodes.core.params import DetectorConfig
 OFF = Envelope(math.inf, 0.0)
 GUARD_AFTER_S = 1.0   # the K_tau guard of commissioning starts after this much motion [s]
 # The K_tau channel is judged from this long after arming: the estimate starts from its
-# prior and reads low for about its 1.5 s forgetting window (a Section V tip module: 0.69 at
-# arming, 0.84 after 1 s). A learned threshold starts later anyway (after commissioning);
-# one set by hand from here.
+# prior and reads low for about its 1.5 s forgetting window (most on a distal module). A
+# learned threshold starts later anyway (after commissioning); one set by hand from here.
 # (Isolation's K_tau-above-one rule starts after 1 s: the transient reads low, not high.)
 K_CHANNEL_AFTER_S = 1.5
 
