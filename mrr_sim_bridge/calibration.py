@@ -95,14 +95,9 @@ class ModuleFit:
     tracking: ChannelFit
 
     def merge(self, other: ModuleFit) -> ModuleFit:
-        def both(a: ChannelFit, b: ChannelFit) -> ChannelFit:
-            fit = ChannelFit()
-            fit.moving = max(a.moving, b.moving)
-            fit.stick = [max(x, y) for x, y in zip(a.stick, b.stick, strict=True)]
-            return fit
         return ModuleFit(max(self.max_residual, other.max_residual),
-                         both(self.residual, other.residual),
-                         both(self.tracking, other.tracking))
+                         self.residual.merged(other.residual),
+                         self.tracking.merged(other.tracking))
 
 
 def _fits(variant: Variant) -> dict[str, ModuleFit]:
@@ -119,10 +114,8 @@ def _fits(variant: Variant) -> dict[str, ModuleFit]:
         armed = t >= det.arm_delay
         fit = ModuleFit(float(np.max(np.abs(residual[armed]))), ChannelFit(), ChannelFit())
         stick = StickIndicator(det.stick_speed, det.stick_memory)
-        last = None
         for k in range(t.size):        # the detector's own z, sample by sample
-            z = stick.update(0.0 if last is None else t[k] - last, float(qdot[k]))
-            last = t[k]
+            z = stick.update(t[k] - t[k - 1] if k else 0.0, float(qdot[k]))
             if armed[k]:
                 fit.residual.add(float(residual[k]), z)
                 fit.tracking.add(float(q_e[k]), z)

@@ -86,9 +86,10 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
                           "mrr_sim_bridge.baselines.run (mrr scenario does so)")
     cores = build_cores(scenario)
     names = scenario.names
-    rec = Recorder(names, StepGrid(scenario).n_steps)
+    n_steps = StepGrid(scenario).n_steps
+    rec = Recorder(names, n_steps)
     # each module's residual threshold at each step (raised near stick), as its record says
-    tested = {n: np.full(StepGrid(scenario).n_steps, np.nan) for n in names}
+    tested = {n: np.full(n_steps, np.nan) for n in names}
     loss = LossChannel(scenario.message_loss, names)
     held = [0.0] * len(names)                  # command on each actuator
     last = [(0.0, 0.0, 1.0)] * len(names)      # residual, flag, k_hat of each module's last step

@@ -91,6 +91,13 @@ class ChannelFit:
         if a > self.stick[i]:
             self.stick[i] = a
 
+    def merged(self, other: ChannelFit) -> ChannelFit:
+        """The fit of both sample sets: the larger value away from stick and per bin."""
+        fit = ChannelFit()
+        fit.moving = max(self.moving, other.moving)
+        fit.stick = [max(a, b) for a, b in zip(self.stick, other.stick, strict=True)]
+        return fit
+
     def envelope(self, margin: float, stick_margin: float) -> Envelope:
         c0 = max(FLOOR, margin * self.moving)
         width = (1.0 - Z_CUT) / BINS

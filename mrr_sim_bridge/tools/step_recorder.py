@@ -89,7 +89,6 @@ class StepRecorder:
             rec.add(t, values)
         return rec
 
-
     def threshold_series(self) -> dict[str, np.ndarray]:
         """Each module's residual threshold at every recorded step (the rows of
         :meth:`to_recorder`; NaN where it did not answer or did not test)."""
