@@ -100,27 +100,30 @@ class ModuleFit:
                          self.tracking.merged(other.tracking))
 
 
+def module_fit(t: np.ndarray, residual: np.ndarray, q_e: np.ndarray, qdot: np.ndarray,
+               det) -> ModuleFit:
+    """One module's fit over one fault-free run (arrays per control step: times, residual,
+    tracking error, measured velocity; ``det``: its DetectorConfig), over its armed samples,
+    against the detector's own stick indicator z, sample by sample."""
+    armed = t >= det.arm_delay
+    fit = ModuleFit(float(np.max(np.abs(residual[armed]))), ChannelFit(), ChannelFit())
+    stick = StickIndicator(det.stick_speed, det.stick_memory)
+    for k in range(t.size):
+        z = stick.update(t[k] - t[k - 1] if k else 0.0, float(qdot[k]))
+        if armed[k]:
+            fit.residual.add(float(residual[k]), z)
+            fit.tracking.add(float(q_e[k]), z)
+    return fit
+
+
 def _fits(variant: Variant) -> dict[str, ModuleFit]:
     scen = scenario_mod.from_dict(variant.raw)
-    result = runner.run(scen, plots=False)
-    rec = result.recorder
-    t = rec.times
-    out = {}
-    for m in scen.modules:
-        name, det = m.hardware.name, m.config.detector
-        residual = rec.series(name, "residual")
-        q_e = rec.series(name, "q") - rec.series(name, "q_d")
-        qdot = rec.series(name, "qdot")
-        armed = t >= det.arm_delay
-        fit = ModuleFit(float(np.max(np.abs(residual[armed]))), ChannelFit(), ChannelFit())
-        stick = StickIndicator(det.stick_speed, det.stick_memory)
-        for k in range(t.size):        # the detector's own z, sample by sample
-            z = stick.update(t[k] - t[k - 1] if k else 0.0, float(qdot[k]))
-            if armed[k]:
-                fit.residual.add(float(residual[k]), z)
-                fit.tracking.add(float(q_e[k]), z)
-        out[name] = fit
-    return out
+    rec = runner.run(scen, plots=False).recorder
+    return {m.hardware.name: module_fit(
+                rec.times, rec.series(m.hardware.name, "residual"),
+                rec.series(m.hardware.name, "q") - rec.series(m.hardware.name, "q_d"),
+                rec.series(m.hardware.name, "qdot"), m.config.detector)
+            for m in scen.modules}
 
 
 def envelope_settings(fit: ModuleFit, det) -> dict[str, float]:

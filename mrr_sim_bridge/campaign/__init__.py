@@ -24,6 +24,12 @@ control rate, 1 kHz and 200 Hz; per controller ours / pd / pid / computed_torque
    (nothing calibrated), events later by :func:`.matrix.auto_shift` (whole trajectory
    periods covering the commissioning window, so each fault meets the same phase of the
    motion). Our detector's record is then its normalised statistic, threshold 1.
+   **Calibrated-envelope runs** (``controller = ours_envelope``): our controller and detector
+   again on every faulted, fault-free and sensor-fault run, every module on ``method:
+   envelope`` with the envelope ``mrr calibrate`` would write, fitted on our controller's
+   calibration runs of step 1 (:func:`calibration.module_fit`, merged over the variants;
+   same margins as the module's commissioning), judged by the same normalised statistic.
+   The ``ours`` rows are the paper's test: the single threshold, the other channels off.
 4. **Fault-free runs** (for false alarms), other seeds than the calibration: ``payload``
    (a payload change at a random time, removed again later), ``offset_drift`` (every torque
    sensor's offset ramps to a random +-value in ``offset_range``, as 50 ms steps),
@@ -68,7 +74,15 @@ from pathlib import Path
 import numpy as np
 
 from mrr_sim_bridge import calibration
-from mrr_sim_bridge.campaign.jobs import AUTO, default_workers, job_cost, run_pool
+from mrr_sim_bridge import scenario as scenario_mod
+from mrr_sim_bridge.campaign.jobs import (
+    AUTO,
+    ENVELOPE,
+    NORMALISED,
+    default_workers,
+    job_cost,
+    run_pool,
+)
 from mrr_sim_bridge.campaign.matrix import (
     CONTROLLER_LABEL,
     CONTROLLERS,
@@ -86,6 +100,7 @@ from mrr_sim_bridge.campaign.matrix import (
     drawn_sensor_cases,
     fault_free_variant,
     with_auto,
+    with_envelopes,
     with_rate,
     with_thresholds,
 )
@@ -196,6 +211,9 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
                                       "raw": raw, "cost": job_cost(raw, ctrl)})
                 if ctrl == "ours" and matrix.auto:
                     eval_plan += auto_specs(eval_plan, s, rate, shift)
+    if matrix.envelope:     # the settings are filled in once the calibration has run
+        eval_plan += [{**spec, "controller": ENVELOPE} for spec in eval_plan
+                      if spec["controller"] == "ours"]
     bar = None
     if progress:
         from tqdm import tqdm  # noqa: PLC0415 (tqdm: loaded only for a progress bar)
@@ -219,11 +237,16 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
             for per_module in cell.values():
                 for n, v in per_module.items():
                     per_module[n] = calibration.round_up(matrix.margin * v)
+        envelopes = calibrated_envelopes(cal_results, bases)
         for spec in eval_plan:
-            auto = spec["controller"] == AUTO
-            thr = thresholds[spec["setup"]][spec["rate"]]["ours" if auto else spec["controller"]]
+            ctrl = spec["controller"]
+            thr = thresholds[spec["setup"]][spec["rate"]]["ours" if ctrl in NORMALISED
+                                                           else ctrl]
             spec["thresholds"] = thr
-            if not auto:
+            if ctrl == ENVELOPE:
+                spec["raw"] = with_envelopes(spec["raw"],
+                                             envelopes[spec["setup"]][spec["rate"]])
+            elif ctrl != AUTO:
                 spec["raw"] = with_thresholds(spec["raw"], thr["ours"])
         if mcap_dir is not None:
             Path(mcap_dir).mkdir(parents=True, exist_ok=True)
@@ -238,21 +261,42 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
     sensor_runs = [r for r in all_runs if r["kind"] == "sensor"]
     summary = summarise(runs, matrix)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "report.md", out / "runs.json", out / "thresholds.json"]
+    paths = [out / "report.md", out / "runs.json", out / "thresholds.json",
+             out / "envelopes.json"]
     (out / "runs.json").write_text(json.dumps(runs, indent=1) + "\n")
     (out / "sensor_runs.json").write_text(json.dumps(sensor_runs, indent=1) + "\n")
     (out / "thresholds.json").write_text(json.dumps(_str_keys(thresholds), indent=1) + "\n")
+    (out / "envelopes.json").write_text(json.dumps(_str_keys(envelopes), indent=1) + "\n")
     if plots:
         paths += write_plots(runs, summary, matrix, out)
     sim_time = sum(r["duration_s"] for r in cal_results + all_runs)
     cpu = sum(r["wall_time_s"] for r in cal_results + all_runs)
     (out / "report.md").write_text(report_text(
-        summary, runs, thresholds, matrix, sources=sources, quick=quick, wall=wall,
+        summary, runs, thresholds, matrix, sources=sources, envelopes=envelopes,
+        quick=quick, wall=wall,
         sim_time=sim_time,
         cpu=cpu, n_jobs=len(cal_results) + len(all_runs), workers=workers,
-        plots=[p.name for p in paths[3:]]) + "\n" + "\n".join(
+        plots=[p.name for p in paths[4:]]) + "\n" + "\n".join(
             isolation_section(runs, sensor_runs, matrix)) + "\n")
     return CampaignResult(matrix, thresholds, runs, summary, wall, paths, sensor_runs)
+
+
+def calibrated_envelopes(cal_results: list[dict], bases: dict[str, dict]) -> dict:
+    """Per set-up and rate, every module's envelope settings (``mrr calibrate``'s, its
+    :func:`calibration.envelope_settings`) from our controller's calibration runs, merged."""
+    fits: dict = {}
+    for r in cal_results:
+        if "fits" in r:
+            cell = fits.setdefault(r["setup"], {}).setdefault(r["rate"], {})
+            for n, f in r["fits"].items():
+                cell[n] = cell[n].merge(f) if n in cell else f
+    out: dict = {}
+    for s, per_rate in fits.items():
+        detectors = {m.hardware.name: m.config.detector
+                     for m in scenario_mod.from_dict(bases[s]).modules}
+        out[s] = {rate: {n: calibration.envelope_settings(f, detectors[n])
+                         for n, f in cell.items()} for rate, cell in per_rate.items()}
+    return out
 
 
 def auto_specs(plan: list[dict], setup: str, rate: float, shift: float) -> list[dict]:

@@ -9,13 +9,15 @@ from pathlib import Path
 
 import numpy as np
 
-from mrr_sim_bridge import baselines
+from mrr_sim_bridge import baselines, calibration
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.baselines.simulation import trace_recorder
 from mrr_sim_bridge.campaign.matrix import DETECTORS
 from mrr_sim_bridge.run_recording import write_mcap
 
 AUTO = "ours_auto"     # our controller and detector, every module on threshold: auto
+ENVELOPE = "ours_envelope"   # the same, every module on its calibrated envelope
+NORMALISED = (AUTO, ENVELOPE)   # judged by the detector's normalised statistic (flag above 1)
 OBSERVABLE = 0.2       # lost torque / pre-fault peak |tau_c| from which a fault is observable
 
 
@@ -67,10 +69,10 @@ def run_job(spec: dict) -> dict:
         scen = scenario_mod.from_dict(spec["raw"])
     finally:
         scenario_log.setLevel(level)
-    auto = spec["controller"] == AUTO
-    trace = baselines.simulate(scen, "ours" if auto else spec["controller"],
+    normalised = spec["controller"] in NORMALISED
+    trace = baselines.simulate(scen, "ours" if normalised else spec["controller"],
                                detectors=DETECTORS)
-    if auto:        # the self-commissioned detector: its normalised test, flag above 1
+    if normalised:   # self-commissioned or envelope: its normalised test, flag above 1
         trace.residuals["ours"] = trace.statistic
     if spec.get("mcap"):
         write_mcap(Path(spec["mcap"]), scen,
@@ -88,9 +90,15 @@ def run_job(spec: dict) -> dict:
         out["max_residual"] = {d: {n: float(np.max(np.abs(r[armed, i])))
                                    for i, n in enumerate(names)}
                                for d, r in trace.residuals.items()}
+        if spec["controller"] == "ours":     # what the envelope is fitted on
+            err = trace.q - trace.q_d
+            out["fits"] = {n: calibration.module_fit(t, trace.residuals["ours"][:, i],
+                                                     err[:, i], trace.qdot[:, i],
+                                                     scen.modules[i].config.detector)
+                           for i, n in enumerate(names)}
         return out
     thresholds = spec["thresholds"]
-    if auto:
+    if normalised:
         thresholds = {**thresholds, "ours": dict.fromkeys(names, 1.0)}
     err = trace.q - trace.q_d
     det: dict[str, dict] = {}

@@ -130,6 +130,7 @@ class Matrix:
     # sensor-fault rows of the paper's set-ups only (the reconfigured chains: actuator faults)
     sensor_repeats: dict = field(default_factory=lambda: {"sec5": 2, "sec6": 4})
     auto: bool = True       # also run our controller with every module on threshold: auto
+    envelope: bool = True   # also run it with the calibrated envelope (mrr calibrate's)
 
 
 FULL = Matrix(setups=("sec5", "sec6", "chain2", "chain4", "chain6"),
@@ -175,9 +176,20 @@ def with_auto(raw: dict, shift: float) -> dict:
 
 
 def with_thresholds(raw: dict, thresholds: dict[str, float]) -> dict:
+    """Every module on the paper's test with its single calibrated threshold (the other
+    channels of the envelope off: their defaults)."""
     out = copy.deepcopy(raw)
     for m in out["modules"]:
         m.setdefault("detector", {})["threshold"] = float(thresholds[m["name"]])
+    return out
+
+
+def with_envelopes(raw: dict, envelopes: dict[str, dict[str, float]]) -> dict:
+    """Every module on ``method: envelope`` with its calibrated envelope settings (what
+    ``mrr calibrate`` writes under ``envelopes``)."""
+    out = copy.deepcopy(raw)
+    for m in out["modules"]:
+        m.setdefault("detector", {}).update(method="envelope", **envelopes[m["name"]])
     return out
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mrr_sim_bridge.campaign.jobs import AUTO
+from mrr_sim_bridge.campaign.jobs import AUTO, ENVELOPE
 from mrr_sim_bridge.campaign.matrix import CONTROLLERS, DETECTORS, Matrix
 from mrr_sim_bridge.report import save_figure
 
@@ -26,7 +26,7 @@ def write_plots(runs: list[dict], summary: list[dict], matrix: Matrix, out: Path
     fig, axes = plt.subplots(1, ncol, figsize=(4.2 * ncol, 4.0), squeeze=False)
     for ax, (s, rate) in zip(axes[0], cells, strict=True):
         data, labels = [], []
-        for ctrl, d in [(AUTO, "ours"), *(("ours", d) for d in DETECTORS)]:
+        for ctrl, d in [(AUTO, "ours"), (ENVELOPE, "ours"), *(("ours", d) for d in DETECTORS)]:
             lat = [1e3 * x["detectors"][d]["latency_s"] for x in runs
                    if x["setup"] == s and x["rate"] == rate and x["controller"] == ctrl
                    and x["kind"] == "fault" and x["detectors"][d]["latency_s"] is not None]
@@ -34,7 +34,8 @@ def write_plots(runs: list[dict], summary: list[dict], matrix: Matrix, out: Path
                     and x["controller"] == ctrl and x["kind"] == "fault")
             if n:
                 data.append(lat or [np.nan])
-                labels.append(f"{'ours (auto)' if ctrl == AUTO else d}\n{len(lat)}/{n}")
+                name = {AUTO: "ours (auto)", ENVELOPE: "ours (envelope)"}.get(ctrl, d)
+                labels.append(f"{name}\n{len(lat)}/{n}")
         for k, lat in enumerate(data):
             jitter = np.linspace(-0.15, 0.15, len(lat)) if len(lat) > 1 else [0.0]
             ax.scatter(k + 1 + np.asarray(jitter), lat, s=10, alpha=0.6)
@@ -51,7 +52,7 @@ def write_plots(runs: list[dict], summary: list[dict], matrix: Matrix, out: Path
     kinds = ("fault", *matrix.fault_free)
     for ax, (s, rate) in zip(axes[0], cells, strict=True):
         rows = [r for r in summary if r["setup"] == s and r["rate"] == rate]
-        order = (*CONTROLLERS, AUTO)
+        order = (*CONTROLLERS, AUTO, ENVELOPE)
         rows.sort(key=lambda r: (DETECTORS.index(r["detector"]),
                                  order.index(r["controller"])))
         bottom = np.zeros(len(rows))

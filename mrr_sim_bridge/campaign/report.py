@@ -4,21 +4,24 @@ from __future__ import annotations
 
 from mrr_ftc_nodes.core.params import LAM_DT_MARGINAL, ControllerConfig
 from mrr_sim_bridge.campaign import chains
-from mrr_sim_bridge.campaign.jobs import AUTO
+from mrr_sim_bridge.campaign.jobs import AUTO, ENVELOPE, NORMALISED
 from mrr_sim_bridge.campaign.matrix import DETECTORS, FULL, QUICK, SETUPS, TITLES, Matrix
 
 OURS_AUTO = "ours, self-commissioned (threshold: auto)"
+OURS_ENVELOPE = "ours, calibrated envelope (mrr calibrate)"
 OURS_CALIBRATED = "ours, calibrated threshold (paper's test)"
 
 
 def method_rows(summary: list[dict], setup: str, rate: float) -> list[tuple[str, dict]]:
-    """The headline's methods: ours self-commissioned (the reference of the findings) and
-    calibrated, our controller with each baseline detector, each baseline controller with our
-    (calibrated) detector, and the fully centralised pair."""
+    """The headline's methods: ours self-commissioned (the reference of the findings),
+    with the calibrated envelope and with the paper's calibrated threshold, our controller
+    with each baseline detector, each baseline controller with our (calibrated) detector, and
+    the fully centralised pair."""
     cell = {(r["controller"], r["detector"]): r for r in summary
             if r["setup"] == setup and r["rate"] == rate}
     out = []
-    for label, key in ((OURS_AUTO, (AUTO, "ours")), (OURS_CALIBRATED, ("ours", "ours")),
+    for label, key in ((OURS_AUTO, (AUTO, "ours")), (OURS_ENVELOPE, (ENVELOPE, "ours")),
+                       (OURS_CALIBRATED, ("ours", "ours")),
                        ("paper observer (sign, Euler)", ("ours", "paper_observer")),
                        ("tracking-error threshold", ("ours", "tracking_error")),
                        ("GMO (centralised)", ("ours", "gmo")),
@@ -103,7 +106,7 @@ def findings(summary: list[dict], matrix: Matrix) -> tuple[list[str], list[str]]
             ours = rows[0][1]
             where = f"{s} @ {rate:g} Hz"
             for label, r in rows[1:]:
-                is_detector = r["controller"] in ("ours", AUTO)
+                is_detector = r["controller"] in ("ours", *NORMALISED)
                 both = r["controller"] != "ours" and r["detector"] != "ours"
                 checks = (detector_checks + controller_checks[:3] if both
                           else detector_checks if is_detector else controller_checks)
@@ -147,7 +150,7 @@ def gains_note(matrix: Matrix) -> str:
 
 def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall: float,
                 sim_time: float, cpu: float, n_jobs: int, workers: int, plots: list[str],
-                sources: dict | None = None) -> str:
+                sources: dict | None = None, envelopes: dict | None = None) -> str:
     kind = "Quick" if quick and matrix == QUICK else "Full" if matrix == FULL else "Reduced"
     lines = ["# Campaign: ours vs baselines", "",
              f"{kind} matrix; {n_jobs} runs ({sim_time:.0f} s "
@@ -191,15 +194,16 @@ def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall:
                   f"K_τ={s:g}" for s in matrix.severities) + " |",
               "|---|---|---|" + "---|" * len(matrix.severities)]
     for r in summary:
-        if r["controller"] not in ("ours", AUTO) or (r["controller"] == AUTO
-                                                      and r["detector"] != "ours"):
+        if r["controller"] not in ("ours", *NORMALISED) or (r["controller"] in NORMALISED
+                                                             and r["detector"] != "ours"):
             continue
         cells = []
         for sev in matrix.severities:
             b = r["by_severity"].get(float(sev))
             cells.append("–" if b is None else
                          f"{b['rate']:.0%}, {_f(b['median_ms'], '{:.0f}')} ms")
-        detector = "ours (auto)" if r["controller"] == AUTO else r["detector"]
+        detector = ({AUTO: "ours (auto)", ENVELOPE: "ours (envelope)"}.get(r["controller"])
+                    or r["detector"])
         lines.append(f"| {r['setup']} | {r['rate']:g} | {detector} | "
                      + " | ".join(cells) + " |")
     lines += ["", "## False alarms by fault-free condition (every controller × detector)", "",
@@ -236,9 +240,24 @@ def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall:
                     lines.append(f"| {s} | {rate:g} | {ctrl} | {d} | " + ", ".join(
                         f"{n} {v:.4g} ({sources.get((s, rate, ctrl, d, n), '?')})"
                         for n, v in per_mod.items()) + " |")
+    if envelopes:
+        lines += ["", "## Calibrated envelopes (ours, `method: envelope`)", "",
+                  "The settings `mrr calibrate` would write, fitted on our controller's "
+                  "calibration runs above: residual threshold + stick term (rad/s), "
+                  "tracking-error threshold + stick term (rad).", "",
+                  "| set-up | rate | module | threshold | stick_threshold | "
+                  "tracking_threshold | tracking_stick_threshold |",
+                  "|---|---|---|---|---|---|---|"]
+        for s, per_rate in envelopes.items():
+            for rate, per_mod in per_rate.items():
+                for n, e in per_mod.items():
+                    lines.append(f"| {s} | {rate:g} | {n} | {e['threshold']:.4g} | "
+                                 f"{e['stick_threshold']:.4g} | {e['tracking_threshold']:.4g} "
+                                 f"| {e['tracking_stick_threshold']:.4g} |")
     if plots:
         lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in plots]
-    lines += ["", "Per-run numbers: `runs.json`; thresholds: `thresholds.json`.", ""]
+    lines += ["", "Per-run numbers: `runs.json`; thresholds: `thresholds.json`, "
+              "`envelopes.json`.", ""]
     return "\n".join(lines)
 
 
@@ -269,7 +288,8 @@ def isolation_section(runs: list[dict], sensor_runs: list[dict], matrix: Matrix)
              "and noise-burst faults on their own rows.", ""]
     for s in matrix.setups:
         for rate in matrix.rates:
-            for ctrl, label in (("ours", "calibrated threshold"), (AUTO, "threshold: auto")):
+            for ctrl, label in (("ours", "calibrated threshold"),
+                                (ENVELOPE, "calibrated envelope"), (AUTO, "threshold: auto")):
                 lines += _isolation_cell(runs, sensor_runs, matrix, s, rate, ctrl, label)
     return lines
 

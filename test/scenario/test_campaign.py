@@ -41,6 +41,7 @@ def test_writes_report_runs_thresholds_and_plots(result):
     report = (out / "report.md").read_text()
     assert "## Section V chain (3 modules), 1000 Hz" in report
     for label in ("| ours, self-commissioned (threshold: auto) |",
+                  "| ours, calibrated envelope (mrr calibrate) |",
                   "| ours, calibrated threshold (paper's test) |",
                   "GMO (centralised)", "tracking-error threshold",
                   "paper observer", "computed torque (centralised)",
@@ -48,7 +49,8 @@ def test_writes_report_runs_thresholds_and_plots(result):
         assert label in report
     runs = json.loads((out / "runs.json").read_text())
     # 2 controllers x (2 faults + 2 fault-free runs), and ours again on threshold: auto
-    assert len(runs) == len(res.runs) == 12
+    # and on the calibrated envelope
+    assert len(runs) == len(res.runs) == 16
     for name in ("latency.png", "false_alarms.png", "tracking_rms.png"):
         assert (out / name).stat().st_size > 10_000
     thresholds = json.loads((out / "thresholds.json").read_text())
@@ -56,21 +58,22 @@ def test_writes_report_runs_thresholds_and_plots(result):
         cell = thresholds["sec5"]["1000.0"][ctrl]
         assert set(cell) == set(campaign.DETECTORS)
         assert all(v > 0 for per in cell.values() for v in per.values())
-    assert len(res.summary) == 3 * len(campaign.DETECTORS)
+    assert len(res.summary) == 4 * len(campaign.DETECTORS)
     # sensor rows: 3 modules x 2 kinds, ours with the calibrated threshold and on
     # threshold: auto; each named by the faulted module
     sensor = json.loads((out / "sensor_runs.json").read_text())
-    assert len(sensor) == len(res.sensor_runs) == 12
-    assert sorted(r["controller"] for r in sensor) == ["ours"] * 6 + ["ours_auto"] * 6
+    assert len(sensor) == len(res.sensor_runs) == 18
+    assert sorted(r["controller"] for r in sensor) == \
+        ["ours"] * 6 + ["ours_auto"] * 6 + ["ours_envelope"] * 6
     for r in sensor:
         assert r["module_view"]["class"] == r["case"]["true_class"], r["case"]
         assert r["module_view"]["latency_s"] <= 0.1
     assert "## Sensor faults and isolation (ours)" in report
-    for label in ("calibrated threshold", "threshold: auto"):
+    for label in ("calibrated threshold", "calibrated envelope", "threshold: auto"):
         cell = report[report.index(f"### sec5 @ 1000 Hz, {label}"):]
         cell = cell[:cell.index("Correct class")]
         assert "| actuator (actuator) | 2 | 2 | 0 | 0 | 0 | 0 |" in cell, label
-    assert report.count("Correct class: 8/8 (100 %)") == 2
+    assert report.count("Correct class: 8/8 (100 %)") == 3
 
 
 def test_ours_detects_both_section_v_faults(result):
@@ -91,6 +94,25 @@ def test_self_commissioned_detector_finds_both_faults_with_no_false_alarm(result
     shift = 4.0 * math.pi               # two periods of the Section V trajectory
     assert sorted(r["case"]["onset"] for r in runs if r["kind"] == "fault") == \
         pytest.approx([7.0 + shift, 15.0 + shift])
+    for r in runs:
+        assert r["detectors"]["ours"]["false_alarms"] == 0, r["kind"]
+        if r["kind"] == "fault":
+            latency = r["detectors"]["ours"]["latency_s"]
+            assert latency is not None and latency <= 0.020, r["case"]
+
+
+def test_calibrated_envelope_finds_both_faults_with_no_false_alarm(result):
+    """The envelope is fitted on our controller's calibration runs (stick terms >= 0, a
+    tracking-error channel), and judged by the detector's normalised statistic."""
+    res, out = result
+    envelopes = json.loads((out / "envelopes.json").read_text())["sec5"]["1000.0"]
+    assert set(envelopes) == {"m1", "m2", "m3"}
+    thresholds = res.thresholds["sec5"][1000.0]["ours"]["ours"]
+    for n, e in envelopes.items():
+        assert 0.0 < e["threshold"] <= thresholds[n], n   # the single one sits at the peaks
+        assert e["stick_threshold"] >= 0.0 and e["tracking_threshold"] > 0.0, n
+    runs = [r for r in res.runs if r["controller"] == "ours_envelope"]
+    assert sorted(r["kind"] for r in runs) == ["fault", "fault", "offset_drift", "payload"]
     for r in runs:
         assert r["detectors"]["ours"]["false_alarms"] == 0, r["kind"]
         if r["kind"] == "fault":
