@@ -113,9 +113,14 @@ def cmd_calibrate(args) -> int:
     calibration.write(record, Path(args.out))
     for name, thr in record["thresholds"].items():
         worst = max(record["max_fault_free_residual_rad_s"][name].items(), key=lambda kv: kv[1])
+        env = record["envelopes"][name]
         print(f"{name}: threshold {thr:.6g} rad/s (max fault-free |e| {worst[1]:.6g} in "
-              f"variant {worst[0]})")
-    print(f"wrote {args.out}")
+              f"variant {worst[0]}; method: threshold)\n"
+              f"    envelope (method: envelope, the default): |e| > {env['threshold']:.6g} + "
+              f"{env['stick_threshold']:.6g} z rad/s or |q - q_d| > "
+              f"{env['tracking_threshold']:.6g} + {env['tracking_stick_threshold']:.6g} z rad")
+    print(f"wrote {args.out} (a module takes the envelope unless its detector.method is "
+          "'threshold')")
     return 0
 
 

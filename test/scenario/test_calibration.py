@@ -3,6 +3,7 @@ single threshold, and what a module then takes."""
 import yaml
 
 from mrr_sim_bridge import calibration, scenario
+from mrr_sim_bridge.tools import cli
 from mrr_sim_bridge.tools.cli import load_scenario_raw
 
 
@@ -26,3 +27,17 @@ def test_calibration_writes_an_envelope_below_the_single_threshold_away_from_sti
     assert module.config.detector.threshold == env["threshold"]
     assert module.config.detector.tracking_threshold == env["tracking_threshold"]
     assert yaml.safe_load(path.read_text())["thresholds"]["m1"] == single
+
+
+def test_the_command_prints_both_tests_and_writes_what_it_printed(tmp_path, capsys):
+    out = tmp_path / "sec6.thresholds.yaml"
+    assert cli.main(["calibrate", "paper_sec6", "--set", "duration=3.0", "--seeds", "1",
+                     "--payload", "1.0", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    record = yaml.safe_load(out.read_text())
+    env = record["envelopes"]["m1"]
+    assert f"m1: threshold {record['thresholds']['m1']:.6g} rad/s" in printed
+    assert (f"|e| > {env['threshold']:.6g} + {env['stick_threshold']:.6g} z rad/s or "
+            f"|q - q_d| > {env['tracking_threshold']:.6g} + "
+            f"{env['tracking_stick_threshold']:.6g} z rad") in printed
+    assert "method: envelope, the default" in printed
