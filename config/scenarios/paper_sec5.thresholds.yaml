@@ -37,16 +37,16 @@ thresholds:
 envelopes:
   m1:
     threshold: 0.00934995
-    stick_threshold: 0.167684
+    stick_threshold: 0.0108768
     tracking_threshold: 0.000326093
-    tracking_stick_threshold: 0.00336607
+    tracking_stick_threshold: 0.000243571
   m2:
     threshold: 0.0181281
-    stick_threshold: 0.323342
+    stick_threshold: 0.0232874
     tracking_threshold: 0.000340983
-    tracking_stick_threshold: 0.00348998
+    tracking_stick_threshold: 0.000234303
   m3:
     threshold: 0.0348605
-    stick_threshold: 0.621683
+    stick_threshold: 0.0385936
     tracking_threshold: 0.000340983
-    tracking_stick_threshold: 0.00340583
+    tracking_stick_threshold: 0.000186441

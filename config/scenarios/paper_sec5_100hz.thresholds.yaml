@@ -39,16 +39,16 @@ thresholds:
 envelopes:
   m1:
     threshold: 0.00971936
-    stick_threshold: 0.312809
+    stick_threshold: 0.0885747
     tracking_threshold: 0.000739356
-    tracking_stick_threshold: 0.0100444
+    tracking_stick_threshold: 0.00220284
   m2:
     threshold: 0.0183059
-    stick_threshold: 0.323371
+    stick_threshold: 0.0802002
     tracking_threshold: 0.000723776
-    tracking_stick_threshold: 0.00730114
+    tracking_stick_threshold: 0.00189388
   m3:
     threshold: 0.03523
-    stick_threshold: 0.621031
+    stick_threshold: 0.0859925
     tracking_threshold: 0.000685427
-    tracking_stick_threshold: 0.0070974
+    tracking_stick_threshold: 0.000527109

@@ -38,16 +38,16 @@ thresholds:
 envelopes:
   m1:
     threshold: 0.00931057
-    stick_threshold: 0.16758
+    stick_threshold: 0.0113523
     tracking_threshold: 0.000332085
-    tracking_stick_threshold: 0.00345223
+    tracking_stick_threshold: 0.000264674
   m2:
     threshold: 0.0180347
-    stick_threshold: 0.323316
+    stick_threshold: 0.0296046
     tracking_threshold: 0.000345267
-    tracking_stick_threshold: 0.00351215
+    tracking_stick_threshold: 0.000222413
   m3:
     threshold: 0.0347698
-    stick_threshold: 0.625546
+    stick_threshold: 0.0415511
     tracking_threshold: 0.000341672
-    tracking_stick_threshold: 0.00343836
+    tracking_stick_threshold: 0.000202166

@@ -23,6 +23,6 @@ thresholds:
 envelopes:
   m1:
     threshold: 0.0148862
-    stick_threshold: 0.240216
+    stick_threshold: 0.192549
     tracking_threshold: 0.00060828
     tracking_stick_threshold: 0.0

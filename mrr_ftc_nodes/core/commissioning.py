@@ -9,12 +9,19 @@ the tracking error :math:`q_e = q - q_d` of eq. 20), is an envelope in the stick
 
     \varepsilon_x(z) = c_0 + c_1 z,\qquad
     c_0 = m \max_{z_k \le z_{cut}} |x_k|,\qquad
-    c_1 = \min\{c : c_0 + c z \ge m_s |x_k|\ \text{for every stuck sample } k\}
+    c_1 = \min\{c : c_0 + c z \ge m(z_k) |x_k|\ \text{for every stuck sample } k\},\qquad
+    m(z) = m + (m_s - m)\frac{z - z_{cut}}{1 - z_{cut}}
 
 over the commissioning samples, with the margins :math:`m` (``commissioning_margin`` for the
 residual, ``commissioning_tracking_margin`` for the tracking error) and :math:`m_s`
 (``commissioning_stick_margin``): every sample seen while commissioning lies at or below
-:math:`\varepsilon_x(z)/m`, a stuck one at or below :math:`\varepsilon_x(z)/m_s`.
+:math:`\varepsilon_x(z)/m`, a stuck one at or below :math:`\varepsilon_x(z)/m_s`, one
+between (the joint slowing down or breaking away) at or below :math:`\varepsilon_x(z)/m(z)`.
+The margin grows with :math:`z` because the larger spread belongs to the stick: with
+:math:`m_s` at every :math:`z > z_{cut}`, a sample just past the cut that was nearly as large
+as the moving maximum asked for a steep line (:math:`(m_s a - c_0)/z_{cut}`, twenty times
+its excess), and a Section V distal module's envelope at :math:`z = 1` stood an order of
+magnitude above its moving level, so that mild faults seen only at the reversals were missed.
 The tracking error's margin is the larger one: a full campaign with 1.6 for every channel
 gave one false alarm, a base module's tracking error 3 s after a payload step that
 commissioning had not seen, and none from the residual or the K_tau channel.
@@ -39,10 +46,15 @@ with five times the sensor noise learned a stuck level of 0.04 mrad against 0.32
 and a stick 30 s later read 0.14 mrad, a false alarm.)
 
 The third channel is the K_tau estimate of :mod:`mrr_ftc_nodes.core.health`: its threshold is
-:math:`K_{thr} = \min(1 - \Delta_K,\ 1 - m(1 - \min_k \hat K_{\tau,k}))` over the second half
-of the window (the estimate's start transient excluded), :math:`\Delta_K`
-``commissioning_k_step``: the estimate of a healthy distal module reads a few percent low (the
-coupling it cannot see), and it moves with payload and sensor drift by about as much.
+:math:`K_{thr} = \min(\min(1, K_{low}) - \Delta_K,\ 1 - m(1 - K_{low}))`,
+:math:`K_{low} = \min_k \hat K_{\tau,k}` over the second half of the window (the estimate's
+start transient excluded), :math:`\Delta_K` ``commissioning_k_step``. The step is taken below
+the lowest healthy estimate, not below 1: the estimate of a healthy distal module reads a few
+percent low, the rotor coupling of eq. (7) (:math:`I_m \sum_{j<i} \ddot q_j`) that it cannot
+see and that its fit absorbs, and that bias changes when the neighbours' motion changes: a
+Section V base braked to rest (a lost module) moved both distal estimates by about their own
+bias, and with the step taken below 1 both were flagged (README, Limits;
+``test/unit/test_bridge_core.py``). It moves with payload and sensor drift too, by less.
 
 Constants: :math:`z_{cut} = 0.05` (``Z_CUT``: samples with a stick indicator below it count
 as "moving"); the samples with :math:`z > z_{cut}` are kept as the largest :math:`|x|` per
@@ -107,8 +119,9 @@ class ChannelFit:
                 continue            # never seen: no constraint
             z_low = Z_CUT + i * width
             # the bin's largest |x| covered over the whole bin: at its lower edge for a
-            # rising line, at its upper edge for a falling one
-            need = stick_margin * a - c0
+            # rising line, at its upper edge for a falling one; with the margin of its
+            # upper edge, the larger one where the margin rises toward the stick's
+            need = (margin + (stick_margin - margin) * (i + 1) / BINS) * a - c0
             slope = max(need / z_low, need / (z_low + width))
             c1 = slope if c1 is None else max(c1, slope)
         if c1 is None or (c1 < 0.0 and self.stick[-1] <= 0.0):
@@ -160,4 +173,4 @@ class EnvelopeLearner:
 
     def k_threshold(self) -> float:
         """K_tau threshold learned so far."""
-        return min(1.0 - self.k_step, 1.0 - self.margin * (1.0 - self.k_low))
+        return min(min(1.0, self.k_low) - self.k_step, 1.0 - self.margin * (1.0 - self.k_low))

@@ -169,7 +169,8 @@ class DetectorConfig:
         "one stick to the next than when moving (it depends on the command swing while "
         "stuck) [-]", ge=1.0)
     commissioning_k_step: float = setting(
-        0.1, "'auto': the learned K_tau threshold is at least this far below 1 [-]",
+        0.1, "'auto': the learned K_tau threshold is at least this far below the lowest "
+        "estimate seen while commissioning (and below 1) [-]",
         gt=0.0, lt=1.0)
     motion_speed: float = setting(
         0.01, "'auto': |qdot| from which a sample counts as motion for the commissioning time "

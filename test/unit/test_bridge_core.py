@@ -591,6 +591,13 @@ def braked_interval_flags(max_gap: float, victim: str = "m3", at: float = 1.0,
     """Section V in lockstep with the modules' cores; ``victim`` is braked for 0.3 s from
     ``at`` (lost: it gets no samples) and then answers again; the detections of every
     module."""
+    return braked_run(max_gap, victim, at, s)[0]
+
+
+def braked_run(max_gap: float, victim: str = "m3", at: float = 1.0,
+               s: scenario.Scenario | None = None
+               ) -> tuple[dict[str, list[float]], dict[str, JointModuleCore]]:
+    """:func:`braked_interval_flags`, and the modules' cores at the end."""
     s = s or scen(2.5, events=[])
     core = make_core(s)
     cores = {}
@@ -607,8 +614,8 @@ def braked_interval_flags(max_gap: float, victim: str = "m3", at: float = 1.0,
         core.finish_step()
     assert core.counters[victim].accepted < core.n_steps - 250      # it really was cut off
     # every flag: the residual detector's and the sensor signatures' (isolation)
-    return {name: sorted(set(c.detector.detections) | {t for t, _ in c.isolation.detections})
-            for name, c in cores.items()}
+    return ({name: sorted(set(c.detector.detections) | {t for t, _ in c.isolation.detections})
+             for name, c in cores.items()}, cores)
 
 
 @pytest.mark.parametrize(("victim", "at"), [("m1", 1.0), ("m3", 1.0), ("m3", 0.2),
@@ -632,6 +639,22 @@ def test_braking_a_moving_joint_raises_no_fault_in_its_neighbours(victim, at):
             m["actuator"]["brake_torque"] = 0.0
         ideal = braked_interval_flags(0.1, victim, at=1.0, s=scenario.from_dict(raw))
         assert ideal["m1"] != [] and ideal["m2"] != [], ideal
+
+
+def test_a_braked_base_raises_no_fault_in_self_commissioned_neighbours():
+    """Every module on ``threshold: auto``, commissioned, the base braked at 20 s: the distal
+    modules' K_tau estimates read low by about their own bias (the rotor coupling of eq. 7
+    changes), which their K_tau threshold, taken below their lowest commissioning estimate,
+    allows for (below 1, it flagged m2 and m3 within 0.35 s)."""
+    raw = scenario.load_raw(SCENARIO)
+    raw.pop("thresholds_file")
+    raw.update(duration=21.0, events=[])
+    for m in raw["modules"]:
+        m["detector"] = {"threshold": "auto"}
+    flags, cores = braked_run(0.1, "m1", at=20.0, s=scenario.from_dict(raw))
+    assert all(not c.detector.commissioning for c in cores.values())
+    assert cores["m3"].health.k_hat < 0.9 * cores["m1"].health.k_hat    # it did move
+    assert all(flags[n] == [] for n in flags), flags
 
 
 def test_a_module_braked_while_cut_off_raises_no_fault_when_it_answers_again():

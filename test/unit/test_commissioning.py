@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from mrr_ftc_nodes.core.commissioning import EnvelopeLearner
+from mrr_ftc_nodes.core.commissioning import BINS, Z_CUT, ChannelFit, EnvelopeLearner
 from mrr_ftc_nodes.core.detector import K_CHANNEL_AFTER_S, FaultDetector
 from mrr_ftc_nodes.core.params import ConfigError, DetectorConfig, build_module_config
 
@@ -69,7 +69,23 @@ def test_learner_takes_the_margins_over_the_window():
     assert residual.at(0.95) == pytest.approx(3.0 * 0.06)
     assert residual.at(1.0) >= 3.0 * 0.06
     assert tracking.c0 == pytest.approx(4e-4)
-    assert learner.k_threshold() == pytest.approx(0.9)       # 1 - 2 x 0.03 = 0.94 > 0.9
+    # 0.1 below the lowest estimate of the second half (1 - 2 x 0.03 = 0.94 is higher)
+    assert learner.k_threshold() == pytest.approx(0.87)
+
+
+def test_the_stick_margin_grows_with_z_so_a_sample_just_past_the_cut_does_not_steepen_it():
+    fit = ChannelFit()
+    fit.add(0.01, 0.0)              # moving maximum
+    fit.add(0.0099, Z_CUT + 0.01)   # the joint slowing down: nearly the moving level
+    fit.add(0.01, 1.0)              # held at a reversal
+    env = fit.envelope(1.6, 3.0)
+    assert env.c0 == pytest.approx(0.016)
+    # with the stick margin 3 at every z past the cut, the first sample alone asked for
+    # (3 x 0.0099 - 0.016) / Z_CUT: a line at 0.29 by z = 1, 29 times the samples there
+    assert env.at(1.0) == pytest.approx(3.0 * 0.01, rel=0.06)
+    width = (1.0 - Z_CUT) / BINS
+    for z, a, m in ((Z_CUT, 0.0099, 1.6 + 1.4 / BINS), (1.0 - width, 0.01, 3.0)):
+        assert env.at(z) >= m * a - 1e-12       # each covered at its bin's edge and margin
 
 
 def detector_auto(**extra):
