@@ -16,7 +16,8 @@ TINY = campaign.Matrix(
     cases=(campaign.FaultCase("sec6", "m1", 0.4, 2.0),), after_onset=1.5,
     fault_free=("payload",), fault_free_repeats=1, fault_free_duration=3.0,
     calibration_duration=3.0, calibration_seeds=1, calibration_payloads=1,
-    auto=False, sensor_kinds=())      # the dataset's own rows only: one fault, one fault-free
+    auto=False, envelope=False,       # the dataset's own rows only: one fault, one fault-free
+    sensor_kinds=())
 
 
 def test_dataset_runs_labels_and_readme(tmp_path):
