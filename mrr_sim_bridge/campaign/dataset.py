@@ -109,9 +109,9 @@ The runs come from the evaluation loop, which keeps no module statuses: no `/dia
 Labels: `setup` (sec5 / sec6), `control_rate_hz`, `controller` (ours, pd, pid,
 computed_torque; ours_auto and ours_envelope: our controller with every module on
 `threshold: auto` or on its calibrated envelope, whose residual topic then carries the
-detector's normalised statistic, flag above 1), `kind` (fault, payload, offset_drift, noise), `fault` (1 = faulted run),
-`faulted_module`, `fault_onset_s`, `actuator_effectiveness_after` (K_τ after the onset),
-`duration_s`.
+detector's normalised statistic, flag above 1), `kind` (fault, payload, offset_drift,
+noise), `fault` (1 = faulted run), `faulted_module`, `fault_onset_s`,
+`actuator_effectiveness_after` (K_τ after the onset), `duration_s`.
 Metrics (our detector): `detected` (1/0, faulted runs), `detection_latency_s`,
 `false_alarms` (alarm episodes on fault-free time), `isolation_error` (a healthy module
 crossed its threshold after the onset), tracking RMS of the faulted joint `rms_before_rad` /
