@@ -21,7 +21,7 @@ The margin grows with :math:`z` because the larger spread belongs to the stick: 
 :math:`m_s` at every :math:`z > z_{cut}`, a sample just past the cut that was nearly as large
 as the moving maximum asked for a steep line (:math:`(m_s a - c_0)/z_{cut}`, twenty times
 its excess), and a Section V distal module's envelope at :math:`z = 1` stood an order of
-magnitude above its moving level, so that mild faults seen only at the reversals were missed.
+magnitude above its moving level: a fault that shows only at the reversals had to reach it.
 The tracking error's margin is the larger one: a full campaign with 1.6 for every channel
 gave one false alarm, a base module's tracking error 3 s after a payload step that
 commissioning had not seen, and none from the residual or the K_tau channel.
