@@ -18,6 +18,7 @@ from mrr_sim_bridge.run_recording import write_mcap
 AUTO = "ours_auto"     # our controller and detector, every module on threshold: auto
 ENVELOPE = "ours_envelope"   # the same, every module on its calibrated envelope
 NORMALISED = (AUTO, ENVELOPE)   # judged by the detector's normalised statistic (flag above 1)
+SHORT_LABEL = {AUTO: "ours (auto)", ENVELOPE: "ours (envelope)"}   # in severity tables, plots
 OBSERVABLE = 0.2       # lost torque / pre-fault peak |tau_c| from which a fault is observable
 
 

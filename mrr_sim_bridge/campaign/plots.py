@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mrr_sim_bridge.campaign.jobs import AUTO, ENVELOPE
+from mrr_sim_bridge.campaign.jobs import AUTO, ENVELOPE, SHORT_LABEL
 from mrr_sim_bridge.campaign.matrix import CONTROLLERS, DETECTORS, Matrix
 from mrr_sim_bridge.report import save_figure
 
@@ -34,8 +34,7 @@ def write_plots(runs: list[dict], summary: list[dict], matrix: Matrix, out: Path
                     and x["controller"] == ctrl and x["kind"] == "fault")
             if n:
                 data.append(lat or [np.nan])
-                name = {AUTO: "ours (auto)", ENVELOPE: "ours (envelope)"}.get(ctrl, d)
-                labels.append(f"{name}\n{len(lat)}/{n}")
+                labels.append(f"{SHORT_LABEL.get(ctrl, d)}\n{len(lat)}/{n}")
         for k, lat in enumerate(data):
             jitter = np.linspace(-0.15, 0.15, len(lat)) if len(lat) > 1 else [0.0]
             ax.scatter(k + 1 + np.asarray(jitter), lat, s=10, alpha=0.6)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from mrr_ftc_nodes.core.params import LAM_DT_MARGINAL, ControllerConfig
 from mrr_sim_bridge.campaign import chains
-from mrr_sim_bridge.campaign.jobs import AUTO, ENVELOPE, NORMALISED
+from mrr_sim_bridge.campaign.jobs import AUTO, ENVELOPE, NORMALISED, SHORT_LABEL
 from mrr_sim_bridge.campaign.matrix import DETECTORS, FULL, QUICK, SETUPS, TITLES, Matrix
 
 OURS_AUTO = "ours, self-commissioned (threshold: auto)"
@@ -202,8 +202,7 @@ def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall:
             b = r["by_severity"].get(float(sev))
             cells.append("–" if b is None else
                          f"{b['rate']:.0%}, {_f(b['median_ms'], '{:.0f}')} ms")
-        detector = ({AUTO: "ours (auto)", ENVELOPE: "ours (envelope)"}.get(r["controller"])
-                    or r["detector"])
+        detector = SHORT_LABEL.get(r["controller"], r["detector"])
         lines.append(f"| {r['setup']} | {r['rate']:g} | {detector} | "
                      + " | ".join(cells) + " |")
     lines += ["", "## False alarms by fault-free condition (every controller × detector)", "",
