@@ -85,9 +85,15 @@ class DemoResult:
 
 
 def ros_env() -> dict:
+    """The environment of the processes a run starts: DDS on loopback, the caller's
+    ``ROS_DOMAIN_ID`` or a fresh one. Both are also set in this process's own environment,
+    before its own nodes exist (the demo's monitor, `mrr up`'s watcher): a monitor left on
+    the default domain saw none of the processes it had started and gave up after 60 s."""
+    for key, value in (("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
+                       ("ROS_DOMAIN_ID", os.environ.get("ROS_DOMAIN_ID")
+                        or str(1 + os.getpid() % 90))):
+        os.environ[key] = value
     env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 90))
     env["PYTHONUNBUFFERED"] = "1"
     return env
 

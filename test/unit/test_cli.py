@@ -1,11 +1,12 @@
 """The mrr command: user errors are one line and exit status 2, overrides work."""
 import json
+import os
 
 import pytest
 
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_sim_bridge import scenario_files
-from mrr_sim_bridge.tools import cli
+from mrr_sim_bridge.tools import cli, demo
 
 
 def test_missing_file_is_a_one_line_error(tmp_path, capsys):
@@ -54,3 +55,16 @@ def test_params_names_are_looked_up_under_config_params_without_ament(monkeypatc
     assert found.parts[-3:] == ("config", "params", "paper_sec5.yaml") and found.is_file()
     with pytest.raises(ConfigError, match=r"nope\.yaml in .*config/params\)"):
         scenario_files.resolve_config("nope", "params")
+
+
+def test_a_run_puts_its_own_nodes_on_the_domain_of_the_processes_it_starts(monkeypatch):
+    """`mrr demo` / `mrr up` without ROS_DOMAIN_ID set: the monitor of the run (a node of
+    this process) must be on the fresh domain its children get, on loopback."""
+    monkeypatch.setattr(os, "environ", {"PATH": "/usr/bin"})
+    env = demo.ros_env()
+    assert 1 <= int(env["ROS_DOMAIN_ID"]) <= 90
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        assert os.environ[key] == env[key]
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    monkeypatch.setattr(os, "environ", {"ROS_DOMAIN_ID": "42"})
+    assert demo.ros_env()["ROS_DOMAIN_ID"] == "42" == os.environ["ROS_DOMAIN_ID"]
