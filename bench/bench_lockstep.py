@@ -1,6 +1,13 @@
 """ROS figures: lockstep steps per second with N module processes, realtime late-command
 rate, and the time from SIGKILL of a module process to the bridge noticing it.
 
+Two references are measured in the same run, one right after the other: the stock-rclpy probe
+(``stock_probe.py``: the same traffic with message objects and the executor) and the lean
+probe (``lean_probe.py``: the same traffic on the project's own data path with no work on
+it, the floor this machine's rclpy and Fast DDS allow). ``ours / floor`` is the share of the
+transport's rate the project keeps with its controller, detector, physics and bookkeeping
+on the path; ``ours / stock`` is what the data path gained over stock rclpy.
+
     make bench         (or: .venv/bin/python bench/bench_lockstep.py [--seconds S])
 
 The bridge runs in this process (its summary is read directly); every module is its own
@@ -10,6 +17,7 @@ modules copy the Section V module entries. Prints figures; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import os
 import signal
@@ -21,6 +29,7 @@ from pathlib import Path
 
 import rclpy
 import yaml
+from lean_probe import lean_steps_per_s
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from stock_probe import stock_steps_per_s, stop
@@ -86,7 +95,11 @@ def run_bridge(raw: dict, *, mode: str = "lockstep", kill_at: float | None = Non
         rclpy.init()
         bridge = BridgeNode(scenario=scen, parameter_overrides=[
             Parameter("mode", value=mode), Parameter("start_timeout", value=60.0)])
-        latency.apply(bridge.latency)      # after the node exists, as the bridge's main()
+        # after the node exists, as the bridge's main(): in lockstep its main thread at the
+        # normal policy (set back first: the run before may have left it at FIFO)
+        with contextlib.suppress(PermissionError, OSError, AttributeError):
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        latency.apply(bridge.latency, main_thread=bridge.latency_main_thread)
         ex = SingleThreadedExecutor()
         ex.add_node(bridge)
         killed = None
@@ -120,15 +133,18 @@ def main():
     configure_dds()
     print(f"latency settings of every process: {LatencyConfig()}")
     print(f"lockstep, 1 kHz control, {args.seconds:g} s simulated, one process per module; "
-          "reference: the stock-rclpy probe with the same traffic (bench/stock_probe.py):")
-    print(f"  {'modules':>7} {'steps/s':>8} {'missed':>7} {'stock probe':>12} {'ratio':>6}")
+          "references with the same traffic: the lean probe (bench/lean_probe.py, no work: "
+          "the floor) and the stock-rclpy probe (bench/stock_probe.py):")
+    print(f"  {'modules':>7} {'steps/s':>8} {'missed':>7} {'floor':>6} {'ours/floor':>10} "
+          f"{'stock':>6} {'ours/stock':>10}")
     for n in args.sizes:
         summary, _ = run_bridge(chain_raw(n, args.seconds, 1000.0))
         missed = sum(c["missed"] for c in summary["counters"].values())
+        floor = lean_steps_per_s(n, seconds=5.0)
         stock = stock_steps_per_s(n, seconds=5.0)
         ours = summary["steps_per_s"]
-        print(f"  {n:7d} {ours:8.0f} {missed:7d} {stock:12.0f} {ours / stock:6.2f}",
-              flush=True)
+        print(f"  {n:7d} {ours:8.0f} {missed:7d} {floor:6.0f} {ours / floor:10.2f} "
+              f"{stock:6.0f} {ours / stock:10.2f}", flush=True)
     print("realtime mode, 3 module processes, late or missing commands:")
     for rate in (1000.0, 500.0):
         summary, _ = run_bridge(chain_raw(3, args.seconds, rate), mode="realtime")

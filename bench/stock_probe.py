@@ -5,8 +5,8 @@ script) exchange, per step and module, a ``sensor_msgs/JointState`` encoder and 
 ``geometry_msgs/WrenchStamped`` torque out and a ``JointState`` command back, reliable QoS,
 message objects, ``SingleThreadedExecutor.spin_once``: what an rclpy node does without the
 lean loop and the CDR codec. Its steps/s are what the project's lockstep is compared with,
-measured in the same run. Scheduled like the project's nodes (SCHED_FIFO where permitted),
-so the ratio is the data path's alone.
+measured in the same run. Scheduled like the project's nodes (:func:`schedule_module`,
+:func:`schedule_bridge`), so the ratio is the data path's alone.
 
     python bench/stock_probe.py MODULE      (a probe module; started by stock_steps_per_s)
 """
@@ -26,15 +26,29 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from mrr_ftc_nodes.core.latency import LatencyConfig, set_fifo
+from mrr_ftc_nodes.core import latency
+from mrr_ftc_nodes.core.latency import LatencyConfig
 
 QOS = QoSProfile(depth=64, reliability=ReliabilityPolicy.RELIABLE)
 
 
+def schedule_module() -> None:
+    """As a module node's main() once its node exists: every thread of the process (the DDS
+    threads included) at SCHED_FIFO where permitted, the garbage collector frozen."""
+    latency.apply(LatencyConfig())
+
+
+def schedule_bridge() -> None:
+    """As the lockstep bridge's main() once its node exists: its DDS threads at SCHED_FIFO
+    where permitted, its stepping (main) thread at the normal policy. The main thread is set
+    back to normal first: a run before it in this process may have left it at FIFO."""
+    with contextlib.suppress(PermissionError, OSError, AttributeError):
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    latency.apply(LatencyConfig(), main_thread=False)
+
+
 def run_module(name: str) -> None:
     """A probe module: answers each (encoder, torque) pair with a command of the same stamp."""
-    with contextlib.suppress(PermissionError):
-        set_fifo(LatencyConfig().rt_priority)
     rclpy.init()
     node = Node(f"probe_{name}")
     pub = node.create_publisher(JointState, f"/probe/{name}/command", QOS)
@@ -53,6 +67,7 @@ def run_module(name: str) -> None:
                              lambda m: on_sample(m.header.stamp), QOS)
     node.create_subscription(WrenchStamped, f"/probe/{name}/torque",
                              lambda m: on_sample(m.header.stamp), QOS)
+    schedule_module()
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -81,6 +96,7 @@ def stock_steps_per_s(n: int, seconds: float = 5.0) -> float:
 
     for m in names:
         node.create_subscription(JointState, f"/probe/{m}/command", on_command, QOS)
+    schedule_bridge()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
