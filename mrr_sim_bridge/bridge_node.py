@@ -53,6 +53,7 @@ from std_msgs.msg import String
 
 from mrr_ftc_nodes import cdr, node_main, protocol, ros_params
 from mrr_ftc_nodes.core import status as st
+from mrr_ftc_nodes.core.latency import Pacer
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_ftc_nodes.core.schema import build_group, unflatten
 from mrr_ftc_nodes.core.timebase import NS_PER_S
@@ -114,12 +115,12 @@ class BridgeNode(Node):
                                    record=record, detach_grace=cfg.detach_grace)
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
-        # The stepping thread at SCHED_FIFO only where it buys a deadline: a lockstep run is
-        # CPU-bound by design (it steps as fast as the modules answer), and at FIFO it would
-        # take the machine from every ordinary process, a CLI command's start-up included.
-        # Its DDS threads block, so they keep the priority (see core/latency.py).
+        # Every thread at SCHED_FIFO, the stepping one included; in lockstep, a run that is
+        # CPU-bound by design, the Pacer leaves lockstep_yield of the machine to the other
+        # processes (see core/latency.py).
         self.latency = cfg.latency
-        self.latency_main_thread = cfg.mode == "realtime"
+        self.latency_main_thread = True
+        self._pacer = Pacer(cfg.lockstep_yield if cfg.mode == "lockstep" else 0.0)
         self.wait_for = cfg.wait_for_modules
         self.start_timeout = cfg.start_timeout
         self.realtime_factor = cfg.realtime_factor
@@ -456,6 +457,7 @@ class BridgeNode(Node):
 
     def _advance_from_idle(self) -> None:
         core = self.core
+        self._pacer.pace()        # every module has answered: a pause here delays nobody
         for _ in range(BATCH_STEPS):
             if self._begin() is None or not core.complete:
                 return

@@ -2,12 +2,9 @@
 
 Both nodes declare :class:`LatencyConfig` as their ``latency.*`` parameters and their
 ``main()`` applies it once the node is built (:func:`apply`), before the loop runs; a node
-built in-process (tests, composition) changes nothing of its host process. The lockstep
-bridge applies ``rt_priority`` to every thread but its main one (``main_thread=False``):
-its stepping loop is CPU-bound and would starve the machine at FIFO, while its DDS threads
-block, and at FIFO they take in the modules' commands and liveliness assertions on time
-even when the loop waits for the CPU (a starved bridge had judged healthy modules' leases
-run out).
+built in-process (tests, composition) changes nothing of its host process. The CLI's
+CPU-bound helpers (the demo's monitor, ``mrr record``) apply it to their DDS threads only
+(``main_thread=False``): their DDS threads block, and at FIFO take in the messages on time.
 
 * ``rt_priority`` > 0 (default 50, as ros2_control's control node uses): ``SCHED_FIFO`` at
   that priority for every thread of the process, the DDS transport's receive threads
@@ -23,12 +20,21 @@ run out).
   type support and the node itself are large); with ``gc_threshold`` the young-generation
   threshold (700 by default) is raised so that collections are rarer.
 
-ROS-free: plain ``os`` and ``gc`` calls; the outcome is returned as text for the log.
+* a **lockstep bridge** runs its stepping thread at that priority too, and leaves a share of
+  the machine to every other process with a :class:`Pacer` (``lockstep_yield``): a lockstep
+  run is CPU-bound by design (it steps as fast as the modules answer), and without the pause
+  a FIFO loop takes both cores from every ordinary process (a CLI command's start-up takes
+  many times as long). At the normal policy the loop loses the CPU to the FIFO threads of
+  its own run at its wake-ups and steps markedly slower (figures: the README's benchmarks).
+
+ROS-free: plain ``os``, ``gc`` and ``time`` calls; the outcome is returned as text for the log.
 """
 from __future__ import annotations
 
 import gc
 import os
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from mrr_ftc_nodes.core.schema import setting
@@ -93,3 +99,33 @@ def apply(config: LatencyConfig, *, main_thread: bool = True) -> list[str]:
         gc.freeze()
         out.append(f"latency.gc_freeze: {gc.get_freeze_count()} objects frozen")
     return out
+
+
+PACER_SLICE_S = 0.01    # a Pacer's stepping slice: short against the 200 ms liveliness lease
+
+
+class Pacer:
+    """Leaves ``share`` of the wall time to other processes: :meth:`pace`, called between
+    two steps of a CPU-bound loop, sleeps ``PACER_SLICE_S * share / (1 - share)`` once the
+    loop has run ``PACER_SLICE_S`` since its last pause. While the loop sleeps its modules
+    have answered and wait too, so both cores are free. ``share`` 0: never sleeps."""
+
+    def __init__(self, share: float, *, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep):
+        if not 0.0 <= share < 1.0:
+            raise ValueError(f"share: must be in [0, 1), got {share!r}")
+        self.pause_s = PACER_SLICE_S * share / (1.0 - share)
+        self._clock, self._sleep = clock, sleep
+        self._since: float | None = None
+        self.paused_s = 0.0          # total time slept
+
+    def pace(self) -> None:
+        if self.pause_s <= 0.0:
+            return
+        now = self._clock()
+        if self._since is None:
+            self._since = now
+        elif now - self._since >= PACER_SLICE_S:
+            self._sleep(self.pause_s)
+            self.paused_s += self.pause_s
+            self._since = self._clock()

@@ -235,8 +235,8 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
     monitor = DemoMonitor(scen.names, live_steps=not plan.mcap,
                           event_log=state_dir / EVENT_LOG)
     # its DDS threads scheduled like the nodes it records, once they exist (they do not
-    # inherit); its loop, CPU-bound at 1 kHz, at the normal policy like the lockstep
-    # bridge's, which would otherwise wait for it
+    # inherit); its loop, CPU-bound at 1 kHz, at the normal policy, in the share of the
+    # machine the lockstep bridge leaves (lockstep_yield)
     for line in latency.apply(LatencyConfig(), main_thread=False):
         print(line)
     executor = SingleThreadedExecutor()

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from mrr_ftc_nodes.core import latency
 from mrr_ftc_nodes.core.latency import LatencyConfig, apply
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -68,3 +69,41 @@ def test_rt_priority_can_leave_the_main_thread_alone():
     assert out[0] == ("latency.rt_priority: SCHED_FIFO at priority 5 "
                       "(1 threads, not the main one)")
     assert out[1] == "True True"
+
+
+class FakeClock:
+    def __init__(self):
+        self.now = 0.0
+        self.sleeps: list[float] = []
+
+    def __call__(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.sleeps.append(seconds)
+        self.now += seconds
+
+
+def test_a_pacer_leaves_its_share_of_the_wall_time_to_other_processes():
+    clock = FakeClock()
+    pacer = latency.Pacer(0.2, clock=clock, sleep=clock.sleep)
+    for _ in range(10_000):          # 10 s of 1 ms steps
+        pacer.pace()
+        clock.now += 1e-3
+    slept = sum(clock.sleeps)
+    assert slept / clock.now == pytest.approx(0.2, abs=0.01)
+    # in pauses of one slice's share, never longer than the slice itself
+    assert max(clock.sleeps) == pytest.approx(latency.PACER_SLICE_S * 0.25)
+    assert pacer.paused_s == pytest.approx(slept)
+
+
+def test_a_pacer_with_no_share_never_sleeps_and_a_bad_share_is_refused():
+    clock = FakeClock()
+    pacer = latency.Pacer(0.0, clock=clock, sleep=clock.sleep)
+    for _ in range(1000):
+        pacer.pace()
+        clock.now += 1e-3
+    assert clock.sleeps == []
+    for bad in (-0.1, 1.0, float("nan")):
+        with pytest.raises(ValueError, match="share"):
+            latency.Pacer(bad)
