@@ -89,8 +89,10 @@ def lean_steps_per_s(n: int, seconds: float = 5.0) -> float:
     enc_bytes = {m: cdr.JointStateTemplate("", [m], 1, 1, 0) for m in names}
     tq_bytes = cdr.WrenchStampedTemplate("")
     state = {"step": 0, "answered": 0, "t0": 0.0, "end": None}
+    pacer = None
 
     def publish_step() -> None:
+        pacer.pace()
         state["step"] += 1
         state["answered"] = 0
         sec, nanosec = divmod(state["step"] * 1_000_000, NS_PER_S)
@@ -111,7 +113,7 @@ def lean_steps_per_s(n: int, seconds: float = 5.0) -> float:
     for m in names:
         node.create_subscription(JointState, f"/lean_probe/{m}/command", on_command,
                                  COMMAND_QOS, callback_group=group, raw=True)
-    schedule_bridge()
+    pacer = schedule_bridge()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:

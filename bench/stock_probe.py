@@ -12,7 +12,6 @@ measured in the same run. Scheduled like the project's nodes (:func:`schedule_mo
 """
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
 import subprocess
@@ -27,7 +26,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from mrr_ftc_nodes.core import latency
-from mrr_ftc_nodes.core.latency import LatencyConfig
+from mrr_ftc_nodes.core.latency import LatencyConfig, Pacer
+from mrr_sim_bridge.bridge_params import BridgeConfig
 
 QOS = QoSProfile(depth=64, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -38,13 +38,12 @@ def schedule_module() -> None:
     latency.apply(LatencyConfig())
 
 
-def schedule_bridge() -> None:
-    """As the lockstep bridge's main() once its node exists: its DDS threads at SCHED_FIFO
-    where permitted, its stepping (main) thread at the normal policy. The main thread is set
-    back to normal first: a run before it in this process may have left it at FIFO."""
-    with contextlib.suppress(PermissionError, OSError, AttributeError):
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    latency.apply(LatencyConfig(), main_thread=False)
+def schedule_bridge() -> Pacer:
+    """As the lockstep bridge's main() once its node exists: every thread at SCHED_FIFO
+    where permitted; returns the Pacer that leaves the bridge's default ``lockstep_yield`` to
+    other processes (``pace()`` before each step, as the bridge does)."""
+    latency.apply(LatencyConfig())
+    return Pacer(BridgeConfig().lockstep_yield)
 
 
 def run_module(name: str) -> None:
@@ -96,7 +95,7 @@ def stock_steps_per_s(n: int, seconds: float = 5.0) -> float:
 
     for m in names:
         node.create_subscription(JointState, f"/probe/{m}/command", on_command, QOS)
-    schedule_bridge()
+    pacer = schedule_bridge()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
@@ -108,6 +107,7 @@ def stock_steps_per_s(n: int, seconds: float = 5.0) -> float:
                 raise TimeoutError("probe modules did not come up")
         steps, t0 = 0, time.monotonic()
         while time.monotonic() - t0 < seconds:
+            pacer.pace()
             key[0] = (steps + 1) * 1_000_000
             answered.clear()
             for m in names:

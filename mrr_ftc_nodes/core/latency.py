@@ -78,6 +78,22 @@ def set_fifo(priority: int, *, main_thread: bool = True) -> int:
     return len(tids)
 
 
+def start_at_fifo(pid: int, priority: int) -> bool:
+    """SCHED_FIFO at ``priority`` for the node process ``pid`` that this one has just started
+    (only its main thread exists then; the threads it starts inherit it until its ``main()``
+    applies its own settings): its start-up, the Python imports and the discovery, is not
+    starved by the FIFO threads of a lockstep run (a module restarted during a run was
+    attached several times later at the normal policy). False when the system refuses or
+    ``priority`` is 0."""
+    if priority <= 0:
+        return False
+    try:
+        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError, AttributeError):
+        return False
+    return True
+
+
 def apply(config: LatencyConfig, *, main_thread: bool = True) -> list[str]:
     """Apply ``config`` to this process (``rt_priority`` to the main thread too unless
     ``main_thread`` is false); one line per setting that was asked for."""

@@ -227,6 +227,8 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
     def start(name: str, cmd: list[str]) -> subprocess.Popen:
         log = (logs / f"{name}.log").open("a")
         procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
+        if name != "recorder":            # a node; the recorder's loop stays at normal
+            latency.start_at_fifo(procs[name].pid, LatencyConfig().rt_priority)
         return procs[name]
 
     rclpy.init()

@@ -71,6 +71,27 @@ def test_rt_priority_can_leave_the_main_thread_alone():
     assert out[1] == "True True"
 
 
+def test_a_node_process_is_started_at_fifo_and_its_later_threads_inherit_it():
+    """What the launchers (mrr up, mrr demo, the soak) do to each node process they start."""
+    child = subprocess.Popen(
+        [sys.executable, "-c", "import os, sys, threading, time\n"
+         "sys.stdin.readline()\n"          # wait until the parent has set the policy
+         "t = threading.Thread(target=time.sleep, args=(0.5,)); t.start()\n"
+         "print(os.sched_getscheduler(0), os.sched_getscheduler(t.native_id))"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        started = latency.start_at_fifo(child.pid, 5)
+        out, _ = child.communicate("go\n", timeout=20)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    if not started:
+        pytest.skip("SCHED_FIFO refused here")
+    assert out.split() == [str(os.SCHED_FIFO)] * 2
+    assert latency.start_at_fifo(os.getpid(), 0) is False        # 0: asked for nothing
+    assert os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK == os.SCHED_OTHER
+
+
 class FakeClock:
     def __init__(self):
         self.now = 0.0
