@@ -120,7 +120,7 @@ class BridgeNode(Node):
         # processes (see core/latency.py).
         self.latency = cfg.latency
         self.latency_main_thread = True
-        self._pacer = Pacer(cfg.lockstep_yield if cfg.mode == "lockstep" else 0.0)
+        self.pacer = Pacer(cfg.lockstep_yield if cfg.mode == "lockstep" else 0.0)
         self.wait_for = cfg.wait_for_modules
         self.start_timeout = cfg.start_timeout
         self.realtime_factor = cfg.realtime_factor
@@ -457,7 +457,7 @@ class BridgeNode(Node):
 
     def _advance_from_idle(self) -> None:
         core = self.core
-        self._pacer.pace()        # every module has answered: a pause here delays nobody
+        self.pacer.pace()        # every module has answered: a pause here delays nobody
         for _ in range(BATCH_STEPS):
             if self._begin() is None or not core.complete:
                 return

@@ -15,7 +15,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 
 from mrr_ftc_nodes import protocol
-from mrr_ftc_nodes.core.latency import LatencyConfig
+from mrr_ftc_nodes.core.latency import PACER_SLICE_S, LatencyConfig
 from mrr_ftc_nodes.core.timebase import to_ns as stamp_key_of
 from mrr_sim_bridge import report, runner, scenario
 from mrr_sim_bridge.bridge_node import BridgeNode
@@ -152,8 +152,9 @@ def parameters_and_faults(ros):
     assert ros.spin_until(lambda: bridge.core.payload_mass == 2.0, timeout=5.0)
     assert bridge.core.plant.payload_mass == 2.0
     assert not bridge.set_parameters([Parameter("mode", value="realtime")])[0].successful
-    # lockstep is CPU-bound: FIFO for its DDS threads only, not the stepping thread
-    assert bridge.latency.rt_priority > 0 and bridge.latency_main_thread is False
+    # lockstep is CPU-bound: FIFO for every thread, the stepping one paced (lockstep_yield)
+    assert bridge.latency.rt_priority > 0 and bridge.latency_main_thread is True
+    assert bridge.pacer.pause_s == pytest.approx(PACER_SLICE_S * 0.1 / 0.9)
     statuses = []
     listener = ros.add(rclpy.create_node("diag_listener", context=ros.context))
     listener.create_subscription(DiagnosticArray, "/diagnostics",
@@ -177,7 +178,7 @@ def realtime_rate(ros):
                                        realtime_factor=0.1)
     # the realtime bridge asks for the nodes' FIFO priority (applied by its main())
     assert bridge.latency.rt_priority == LatencyConfig().rt_priority > 0
-    assert bridge.latency_main_thread is True
+    assert bridge.latency_main_thread is True and bridge.pacer.pause_s == 0.0  # never paced
     assert ros.spin_until(lambda: bridge.done, timeout=15.0), bridge.core.summary()
     s = bridge.summary
     assert s["steps"] == 201
