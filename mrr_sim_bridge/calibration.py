@@ -22,12 +22,20 @@ for the tracking error, 3 for the stick terms). The single ``thresholds`` value 
 paper's test (``method: threshold``): one threshold over stick and motion alike, so it sits
 at the stick peaks; the envelope's ``threshold`` is the level away from stick, several times
 lower where the stick peaks dominate the fault-free residual (Section VI; README, Fixed
-thresholds). Choices: the stick lines are kept rising or flat (the parameters are >= 0;
+thresholds). The residual envelope is capped at that single threshold
+(``threshold_ceiling``): where the stick line rises above it (the stick margin 3 over the
+largest stuck residual against 1.6 over the largest of all), the envelope test then flags
+whatever the paper's test flags, and below it the envelope's lower level holds.
+Choices: the stick lines are kept rising or flat (the parameters are >= 0;
 self-commissioning may learn a falling tracking line toward a stick level it saw,
-calibration keeps the moving level there); the K_tau channel stays off: a threshold from
+calibration keeps the moving level there); the K_tau channel stays off. A threshold from
 these runs flagged a healthy Section V module whose base neighbour the bridge had braked
 (test_bridge_core.py), because the estimate absorbs the coupling, which no variant
-changes that way.
+changes that way; and one taken below the lowest estimate of these runs (the rule
+self-commissioning uses) flagged every module of a Section V run with 5 % of its messages
+lost (test_message_loss.py): a lost command leaves the estimator fitting a torque that was
+not applied, and its estimate read 0.63-0.80 for seconds. A self-commissioned module learns
+its K_tau threshold under the conditions it runs in, message loss included.
 """
 from __future__ import annotations
 
@@ -126,13 +134,16 @@ def _fits(variant: Variant) -> dict[str, ModuleFit]:
             for m in scen.modules}
 
 
-def envelope_settings(fit: ModuleFit, det) -> dict[str, float]:
+def envelope_settings(fit: ModuleFit, det, ceiling: float) -> dict[str, float]:
     """Detector settings of ``method: envelope`` from a module's merged fit, with its
-    commissioning margins (``det``: its DetectorConfig)."""
+    commissioning margins (``det``: its DetectorConfig), the residual threshold capped at
+    ``ceiling`` (the calibrated single threshold, already rounded up)."""
     res = fit.residual.envelope(det.commissioning_margin, det.commissioning_stick_margin)
     trk = fit.tracking.envelope(det.commissioning_tracking_margin,
                                 det.commissioning_stick_margin)
-    return {"threshold": round_up(res.c0), "stick_threshold": round_up(max(0.0, res.c1)),
+    return {"threshold": round_up(min(res.c0, ceiling)),
+            "stick_threshold": round_up(max(0.0, res.c1)),
+            "threshold_ceiling": ceiling,
             "tracking_threshold": round_up(trk.c0),
             "tracking_stick_threshold": round_up(max(0.0, trk.c1))}
 
@@ -159,13 +170,15 @@ def calibrate(raw: dict, *, margin: float = DEFAULT_MARGIN, workers: int = 2,
                   for n in names}
     merged = {n: functools.reduce(ModuleFit.merge, (f[n] for f in fits)) for n in names}
     detectors = {m.hardware.name: m.config.detector for m in scen.modules}
+    thresholds = {n: round_up(margin * max(per_module[n].values())) for n in names}
     return {
         "scenario": raw["name"],
         "margin": margin,
         "variants": [v.name for v in runs],
         "max_fault_free_residual_rad_s": per_module,
-        "thresholds": {n: round_up(margin * max(per_module[n].values())) for n in names},
-        "envelopes": {n: envelope_settings(merged[n], detectors[n]) for n in names},
+        "thresholds": thresholds,
+        "envelopes": {n: envelope_settings(merged[n], detectors[n], thresholds[n])
+                      for n in names},
     }
 
 

@@ -290,7 +290,7 @@ def _hardware(m: Mapping[str, Any], path: str) -> ModuleHardware:
 
 
 # detector settings a thresholds file's ``envelopes`` may set (mrr_sim_bridge/calibration.py)
-ENVELOPE_SETTINGS = ("threshold", "stick_threshold", "tracking_threshold",
+ENVELOPE_SETTINGS = ("threshold", "stick_threshold", "threshold_ceiling", "tracking_threshold",
                      "tracking_stick_threshold", "k_threshold")
 
 

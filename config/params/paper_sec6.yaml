@@ -17,7 +17,8 @@
       theta_max: [0.2, 0.05, 2.0, 2.0, 5.0, 1.0]
       torque_limit: 5.0
     observer: {k1: 30.0, k2: 20.0, rho_f: 0.1, epsilon0: 0.1}
-    detector: {threshold: 0.0148862, stick_threshold: 0.192549, tracking_threshold: 0.00060828}
+    detector: {threshold: 0.0148862, stick_threshold: 0.192549, threshold_ceiling: 0.105498,
+      tracking_threshold: 0.00060828}
     health:
       prior_std: [1.0, 0.25, 0.002, 0.1, 0.1, 0.1]
       equation_noise: 0.05

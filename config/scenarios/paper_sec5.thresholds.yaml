@@ -38,15 +38,18 @@ envelopes:
   m1:
     threshold: 0.00934995
     stick_threshold: 0.0108768
+    threshold_ceiling: 0.00980322
     tracking_threshold: 0.000326093
     tracking_stick_threshold: 0.000243571
   m2:
     threshold: 0.0181281
     stick_threshold: 0.0232874
+    threshold_ceiling: 0.020933
     tracking_threshold: 0.000340983
     tracking_stick_threshold: 0.000234303
   m3:
     threshold: 0.0348605
     stick_threshold: 0.0385936
+    threshold_ceiling: 0.0357248
     tracking_threshold: 0.000340983
     tracking_stick_threshold: 0.000186441

@@ -40,15 +40,18 @@ envelopes:
   m1:
     threshold: 0.00971936
     stick_threshold: 0.0885747
+    threshold_ceiling: 0.0174153
     tracking_threshold: 0.000739356
     tracking_stick_threshold: 0.00220284
   m2:
     threshold: 0.0183059
     stick_threshold: 0.0802002
+    threshold_ceiling: 0.0350704
     tracking_threshold: 0.000723776
     tracking_stick_threshold: 0.00189388
   m3:
     threshold: 0.03523
     stick_threshold: 0.0859925
+    threshold_ceiling: 0.0600487
     tracking_threshold: 0.000685427
     tracking_stick_threshold: 0.000527109

@@ -39,15 +39,18 @@ envelopes:
   m1:
     threshold: 0.00931057
     stick_threshold: 0.0113523
+    threshold_ceiling: 0.0102612
     tracking_threshold: 0.000332085
     tracking_stick_threshold: 0.000264674
   m2:
     threshold: 0.0180347
     stick_threshold: 0.0296046
+    threshold_ceiling: 0.023056
     tracking_threshold: 0.000345267
     tracking_stick_threshold: 0.000222413
   m3:
     threshold: 0.0347698
     stick_threshold: 0.0415511
+    threshold_ceiling: 0.0372639
     tracking_threshold: 0.000341672
     tracking_stick_threshold: 0.000202166

@@ -24,5 +24,6 @@ envelopes:
   m1:
     threshold: 0.0148862
     stick_threshold: 0.192549
+    threshold_ceiling: 0.105498
     tracking_threshold: 0.00060828
     tracking_stick_threshold: 0.0

@@ -56,6 +56,15 @@ Section V base braked to rest (a lost module) moved both distal estimates by abo
 bias, and with the step taken below 1 both were flagged (README, Limits;
 ``test/unit/test_bridge_core.py``). It moves with payload and sensor drift too, by less.
 
+**Calibrated settings** (``mrr calibrate``, ``mrr_sim_bridge/calibration.py``) are the same
+residual and tracking-error fits over fault-free offline runs of the assembly (several
+seeds, sensor noise and payload steps, each far longer than a commissioning window), the
+residual envelope capped at the paper's calibrated single threshold
+(``threshold_ceiling``, :attr:`Envelope.ceiling`: margin x the largest residual of those
+runs, stick included), so that the envelope test flags whatever that threshold flags. A
+self-commissioned module has no ceiling: its window holds only a few reversals, which say
+less about the next one than runs of the whole trajectory do.
+
 Constants: :math:`z_{cut} = 0.05` (``Z_CUT``: samples with a stick indicator below it count
 as "moving"); the samples with :math:`z > z_{cut}` are kept as the largest :math:`|x|` per
 bin of :math:`z` (``BINS`` bins, so memory stays bounded); a bin's largest :math:`|x|` is
@@ -69,6 +78,7 @@ True once it is complete.
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 Z_CUT = 0.05
@@ -77,13 +87,17 @@ FLOOR = 1e-9
 
 
 class Envelope(NamedTuple):
-    """Thresholds of one channel: ``c0 + c1 z``."""
+    """Thresholds of one channel: ``c0 + c1 z``, never above ``ceiling``."""
 
     c0: float
     c1: float
+    ceiling: float = math.inf
 
     def at(self, z: float) -> float:
-        return self.c0 + self.c1 * z
+        line = self.c0 + self.c1 * z
+        return line if line < self.ceiling else self.ceiling
+
+
 
 
 class ChannelFit:

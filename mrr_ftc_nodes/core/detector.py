@@ -13,7 +13,9 @@ unbalanced command), while elsewhere the fault-free residual is an order of magn
   e^{-\Delta t/\tau_z}\big)` (``stick_speed`` :math:`v_s`, ``stick_memory`` :math:`\tau_z`):
   1 while the joint is stuck, decaying once it moves again (the observer error settles in a
   few :math:`1/(K_1 + K_2/w + \dots)`); the residual threshold is
-  :math:`\varepsilon_f + \varepsilon_{stick} z` (``threshold``, ``stick_threshold``);
+  :math:`\min(\varepsilon_f + \varepsilon_{stick} z,\ \varepsilon_{max})` (``threshold``,
+  ``stick_threshold``, ``threshold_ceiling``; no ceiling when 0; ``mrr calibrate`` writes the
+  calibrated single threshold there, so the test flags whatever the paper's test flags);
 * a **tracking-error channel**: :math:`|q - q_d| > \varepsilon_q + \varepsilon_{q,stick} z`
   (``tracking_threshold``, ``tracking_stick_threshold``; 0 = off). It covers what the
   residual cannot see: a fault while the joint is stuck (the lost torque then only shows as
@@ -127,7 +129,9 @@ class FaultDetector:
             self.k_threshold = 0.0
         else:
             self.k_threshold = config.k_threshold
-            self.residual_envelope = Envelope(config.threshold, config.stick_threshold)
+            self.residual_envelope = Envelope(
+                config.threshold, config.stick_threshold,
+                config.threshold_ceiling if config.threshold_ceiling > 0.0 else math.inf)
             self.tracking_envelope = (
                 Envelope(config.tracking_threshold, config.tracking_stick_threshold)
                 if config.tracking_threshold > 0.0 else OFF)

@@ -140,6 +140,10 @@ class DetectorConfig:
     stick_threshold: float = setting(
         0.0, "envelope: added to the residual threshold times the stick indicator z in [0, 1] "
         "(ignored with threshold 'auto', which learns it) [rad/s]", ge=0.0)
+    threshold_ceiling: float = setting(
+        0.0, "envelope: the residual threshold (threshold + stick_threshold z) never exceeds "
+        "this; 0 = no ceiling. mrr calibrate writes the calibrated single threshold here "
+        "(ignored with threshold 'auto') [rad/s]", ge=0.0)
     tracking_threshold: float = setting(
         0.0, "envelope: |q - q_d| above this (plus tracking_stick_threshold z) is a fault; "
         "0 = channel off (ignored with threshold 'auto', which learns it) [rad]", ge=0.0)

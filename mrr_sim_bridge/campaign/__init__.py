@@ -237,7 +237,7 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
             for per_module in cell.values():
                 for n, v in per_module.items():
                     per_module[n] = calibration.round_up(matrix.margin * v)
-        envelopes = calibrated_envelopes(cal_results, bases)
+        envelopes = calibrated_envelopes(cal_results, bases, thresholds)
         for spec in eval_plan:
             ctrl = spec["controller"]
             thr = thresholds[spec["setup"]][spec["rate"]]["ours" if ctrl in NORMALISED
@@ -281,9 +281,11 @@ def run_campaign(quick: bool, out: Path, *, matrix: Matrix | None = None, worker
     return CampaignResult(matrix, thresholds, runs, summary, wall, paths, sensor_runs)
 
 
-def calibrated_envelopes(cal_results: list[dict], bases: dict[str, dict]) -> dict:
+def calibrated_envelopes(cal_results: list[dict], bases: dict[str, dict],
+                         thresholds: dict) -> dict:
     """Per set-up and rate, every module's envelope settings (``mrr calibrate``'s, its
-    :func:`calibration.envelope_settings`) from our controller's calibration runs, merged."""
+    :func:`calibration.envelope_settings`) from our controller's calibration runs, merged,
+    capped at our detector's calibrated single threshold (``thresholds``)."""
     fits: dict = {}
     for r in cal_results:
         if "fits" in r:
@@ -294,7 +296,8 @@ def calibrated_envelopes(cal_results: list[dict], bases: dict[str, dict]) -> dic
     for s, per_rate in fits.items():
         detectors = {m.hardware.name: m.config.detector
                      for m in scenario_mod.from_dict(bases[s]).modules}
-        out[s] = {rate: {n: calibration.envelope_settings(f, detectors[n])
+        out[s] = {rate: {n: calibration.envelope_settings(
+                             f, detectors[n], thresholds[s][rate]["ours"]["ours"][n])
                          for n, f in cell.items()} for rate, cell in per_rate.items()}
     return out
 

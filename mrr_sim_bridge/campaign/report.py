@@ -242,16 +242,18 @@ def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall:
     if envelopes:
         lines += ["", "## Calibrated envelopes (ours, `method: envelope`)", "",
                   "The settings `mrr calibrate` would write, fitted on our controller's "
-                  "calibration runs above: residual threshold + stick term (rad/s), "
-                  "tracking-error threshold + stick term (rad).", "",
+                  "calibration runs above: residual threshold + stick term, capped at the "
+                  "ceiling (our calibrated single threshold; rad/s), tracking-error "
+                  "threshold + stick term (rad).", "",
                   "| set-up | rate | module | threshold | stick_threshold | "
-                  "tracking_threshold | tracking_stick_threshold |",
-                  "|---|---|---|---|---|---|---|"]
+                  "threshold_ceiling | tracking_threshold | tracking_stick_threshold |",
+                  "|---|---|---|---|---|---|---|---|"]
         for s, per_rate in envelopes.items():
             for rate, per_mod in per_rate.items():
                 for n, e in per_mod.items():
                     lines.append(f"| {s} | {rate:g} | {n} | {e['threshold']:.4g} | "
-                                 f"{e['stick_threshold']:.4g} | {e['tracking_threshold']:.4g} "
+                                 f"{e['stick_threshold']:.4g} | {e['threshold_ceiling']:.4g} "
+                                 f"| {e['tracking_threshold']:.4g} "
                                  f"| {e['tracking_stick_threshold']:.4g} |")
     if plots:
         lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in plots]

@@ -116,9 +116,10 @@ def cmd_calibrate(args) -> int:
         env = record["envelopes"][name]
         print(f"{name}: threshold {thr:.6g} rad/s (max fault-free |e| {worst[1]:.6g} in "
               f"variant {worst[0]}; method: threshold)\n"
-              f"    envelope (method: envelope, the default): |e| > {env['threshold']:.6g} + "
-              f"{env['stick_threshold']:.6g} z rad/s or |q - q_d| > "
-              f"{env['tracking_threshold']:.6g} + {env['tracking_stick_threshold']:.6g} z rad")
+              f"    envelope (method: envelope, the default): |e| > min({env['threshold']:.6g} + "
+              f"{env['stick_threshold']:.6g} z, {env['threshold_ceiling']:.6g}) rad/s or "
+              f"|q - q_d| > {env['tracking_threshold']:.6g} + "
+              f"{env['tracking_stick_threshold']:.6g} z rad")
     print(f"wrote {args.out} (a module takes the envelope unless its detector.method is "
           "'threshold')")
     return 0

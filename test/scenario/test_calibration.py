@@ -14,11 +14,12 @@ def test_calibration_writes_an_envelope_below_the_single_threshold_away_from_sti
     single = record["thresholds"]["m1"]
     assert single >= 1.6 * max(record["max_fault_free_residual_rad_s"]["m1"].values())
     env = record["envelopes"]["m1"]
-    assert set(env) == {"threshold", "stick_threshold", "tracking_threshold",
-                        "tracking_stick_threshold"}        # no K_tau channel (see module)
+    assert set(env) == {"threshold", "stick_threshold", "threshold_ceiling",
+                        "tracking_threshold", "tracking_stick_threshold"}  # no K_tau channel
     # Section VI's largest fault-free residual is at stick: the level away from it is lower
     assert env["threshold"] < 0.5 * single
-    assert env["threshold"] + env["stick_threshold"] > single      # and higher at a stick
+    assert env["threshold"] + env["stick_threshold"] > single      # the line higher at a stick,
+    assert env["threshold_ceiling"] == single                      # capped at the single one
     assert env["tracking_threshold"] > 0.0 and env["tracking_stick_threshold"] >= 0.0
     path = tmp_path / "sec6.thresholds.yaml"
     calibration.write(record, path)
@@ -26,6 +27,7 @@ def test_calibration_writes_an_envelope_below_the_single_threshold_away_from_sti
     (module,) = scenario.from_dict(raw).modules
     assert module.config.detector.threshold == env["threshold"]
     assert module.config.detector.tracking_threshold == env["tracking_threshold"]
+    assert module.config.detector.threshold_ceiling == single
     assert yaml.safe_load(path.read_text())["thresholds"]["m1"] == single
 
 
@@ -37,7 +39,8 @@ def test_the_command_prints_both_tests_and_writes_what_it_printed(tmp_path, caps
     record = yaml.safe_load(out.read_text())
     env = record["envelopes"]["m1"]
     assert f"m1: threshold {record['thresholds']['m1']:.6g} rad/s" in printed
-    assert (f"|e| > {env['threshold']:.6g} + {env['stick_threshold']:.6g} z rad/s or "
+    assert (f"|e| > min({env['threshold']:.6g} + {env['stick_threshold']:.6g} z, "
+            f"{env['threshold_ceiling']:.6g}) rad/s or "
             f"|q - q_d| > {env['tracking_threshold']:.6g} + "
             f"{env['tracking_stick_threshold']:.6g} z rad") in printed
     assert "method: envelope, the default" in printed

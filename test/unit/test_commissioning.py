@@ -7,7 +7,13 @@ import math
 
 import pytest
 
-from mrr_ftc_nodes.core.commissioning import BINS, Z_CUT, ChannelFit, EnvelopeLearner
+from mrr_ftc_nodes.core.commissioning import (
+    BINS,
+    Z_CUT,
+    ChannelFit,
+    Envelope,
+    EnvelopeLearner,
+)
 from mrr_ftc_nodes.core.detector import K_CHANNEL_AFTER_S, FaultDetector
 from mrr_ftc_nodes.core.params import ConfigError, DetectorConfig, build_module_config
 
@@ -36,6 +42,21 @@ def test_stick_term_raises_the_threshold_while_stuck_and_decays_with_stick_memor
             t_flag = k * DT
             break
     assert t_flag == pytest.approx(0.02 * math.log(9 / 4), abs=1.5 * DT)
+
+
+def test_the_residual_threshold_never_exceeds_its_ceiling():
+    """threshold_ceiling (what mrr calibrate writes: the calibrated single threshold): the
+    envelope test then flags whatever the single threshold flags, stuck or not."""
+    capped = dict(threshold=0.01, stick_threshold=0.09, arm_delay=0.0, stick_speed=0.01)
+    det = FaultDetector(DetectorConfig(**capped, threshold_ceiling=0.06))
+    line = FaultDetector(DetectorConfig(**capped))
+    assert not line.update(0.0, 0.07, 0.0)              # stuck: below 0.01 + 0.09
+    assert det.update(0.0, 0.07, 0.0)                   # above the ceiling 0.06
+    assert det.residual_threshold == pytest.approx(0.06)
+    det = FaultDetector(DetectorConfig(**capped, threshold_ceiling=0.06))
+    assert not det.update(0.0, 0.009, 1.0)              # moving: the line 0.01 holds
+    assert det.residual_threshold == pytest.approx(0.01)
+    assert Envelope(0.01, 0.09).at(1.0) == pytest.approx(0.1)          # no ceiling: the line
 
 
 def test_tracking_error_and_k_hat_channels_each_raise_the_flag():
@@ -155,7 +176,7 @@ def test_tracking_envelope_does_not_fall_toward_a_stick_level_never_seen():
     learner = EnvelopeLearner(duration=1.0, margin=2.0, stick_margin=3.0, k_step=0.1,
                               motion_speed=0.01)
     learner.add(DT, 0.0, 3e-4, 1.0, 0.0, 1.0)
-    assert learner.envelopes()[1] == (pytest.approx(6e-4), 0.0)
+    assert learner.envelopes()[1][:2] == (pytest.approx(6e-4), 0.0)
 
 
 def test_the_tracking_channel_has_its_own_margin():
