@@ -328,11 +328,13 @@ class Bench:
         self.loads: list[float] = []                     # 1-minute load average, sampled
         for m in scen.names:
             self.start(m)
-        self.latency = latency.apply(LatencyConfig())  # as the bridge's main(), before rclpy
         rclpy.init()
         self.bridge = BridgeNode(scenario=scen, parameter_overrides=[
             Parameter("mode", value="lockstep"), Parameter("detach_policy", value="brake"),
             Parameter("start_timeout", value=60.0)])
+        # as the bridge's main(): once the node and its DDS threads exist
+        self.latency = latency.apply(self.bridge.latency,
+                                     main_thread=self.bridge.latency_main_thread)
         self.core = self.bridge.core
         rclpy.logging.set_logger_level(self.bridge.get_logger().name,
                                        rclpy.logging.LoggingSeverity.ERROR)
@@ -344,6 +346,7 @@ class Bench:
     def start(self, module: str) -> subprocess.Popen:
         proc = subprocess.Popen(self.commands[module], env=self.env, stdout=self.log,
                                 stderr=subprocess.STDOUT)
+        latency.start_at_fifo(proc.pid, LatencyConfig().rt_priority)    # as the demo does
         self.procs[module] = proc
         self.all_procs.append(proc)
         return proc
