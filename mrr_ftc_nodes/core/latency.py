@@ -54,6 +54,10 @@ class LatencyConfig:
     gc_threshold: int = setting(
         0, "young-generation threshold of the garbage collector, 0 = Python's default (700) "
         "[allocations]", ge=0, le=10_000_000, read_only=True)
+    timer_slack_ns: int = setting(
+        0, "timer slack of every thread of the node's process, how late the kernel may end "
+        "a timed wait to merge wake-ups; 0 = the system's (50 us); a SCHED_FIFO thread has "
+        "none whatever is set (Linux) [ns]", ge=0, le=1_000_000, read_only=True)
 
 
 def set_fifo(priority: int, *, main_thread: bool = True) -> int:
@@ -76,6 +80,27 @@ def set_fifo(priority: int, *, main_thread: bool = True) -> int:
         except ProcessLookupError:
             continue          # the thread ended meanwhile
     return len(tids)
+
+
+def set_timer_slack(ns: int) -> int:
+    """Timer slack ``ns`` for every thread of this process now (``/proc/<tid>/timerslack_ns``,
+    which needs CAP_SYS_NICE; threads started later inherit their creator's); the number of
+    threads set, 0 when refused."""
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return 0
+    done = 0
+    for tid in tids:
+        try:
+            with open(f"/proc/{tid}/timerslack_ns", "w") as f:
+                f.write(str(int(ns)))
+            done += 1
+        except FileNotFoundError:
+            continue          # the thread ended meanwhile
+        except OSError:
+            return done
+    return done
 
 
 def start_at_fifo(pid: int, priority: int) -> bool:
@@ -106,6 +131,11 @@ def apply(config: LatencyConfig, *, main_thread: bool = True) -> list[str]:
         except (PermissionError, OSError, AttributeError) as exc:
             out.append(f"latency.rt_priority: SCHED_FIFO refused by the system ({exc}); "
                        "running with the normal policy")
+    if config.timer_slack_ns > 0:
+        threads = set_timer_slack(config.timer_slack_ns)
+        out.append(f"latency.timer_slack_ns: {config.timer_slack_ns} ns ({threads} threads)"
+                   if threads else "latency.timer_slack_ns: refused by the system; the "
+                   "default slack stays")
     if config.gc_threshold > 0:
         _, second, third = gc.get_threshold()
         gc.set_threshold(config.gc_threshold, second, third)

@@ -57,6 +57,16 @@ def test_rt_priority_is_applied_or_its_refusal_reported():
         assert "SCHED_FIFO refused by the system" in out[0]
 
 
+def test_timer_slack_is_set_on_every_thread_or_its_refusal_reported():
+    out = run_lines(
+        "print(apply(LatencyConfig(rt_priority=0, gc_freeze=False, timer_slack_ns=1000))[0]); "
+        "print(sorted({open(f'/proc/{t}/timerslack_ns').read().strip() "
+        "for t in os.listdir('/proc/self/task')}))")
+    if "refused" in out[0]:
+        pytest.skip("timer slack of the process's threads refused here")
+    assert out == ["latency.timer_slack_ns: 1000 ns (2 threads)", "['1000']"]
+
+
 def test_rt_priority_can_leave_the_main_thread_alone():
     out = run_lines(
         "print(apply(LatencyConfig(rt_priority=5, gc_freeze=False), main_thread=False)[0]); "
