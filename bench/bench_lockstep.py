@@ -31,7 +31,7 @@ import yaml
 from lean_probe import lean_steps_per_s
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from stock_probe import stock_steps_per_s, stop
+from stock_probe import CpuMark, stock_steps_per_s, stop
 
 from mrr_ftc_nodes.core import latency
 from mrr_ftc_nodes.core.latency import LatencyConfig
@@ -85,9 +85,11 @@ def start_modules(raw: dict, folder: Path,
 
 def run_bridge(raw: dict, *, mode: str = "lockstep", kill_at: float | None = None,
                wall_limit: float = 600.0, folder: Path | None = None,
-               extra_args=lambda name: []) -> tuple[dict, float | None]:
+               extra_args=lambda name: [], cpu: dict | None = None
+               ) -> tuple[dict, float | None]:
     """Run one bridge with module processes; return its summary and the SIGKILL time.
-    The modules' files go to ``folder`` (default: a temporary one)."""
+    The modules' files go to ``folder`` (default: a temporary one); ``cpu`` gets the CPU per
+    step of the bridge and of a module from the first step on (stock_probe.CpuMark)."""
     with tempfile.TemporaryDirectory() as tmp:
         procs = start_modules(raw, folder or Path(tmp), extra_args)
         scen = scenario_mod.from_dict(raw)
@@ -99,9 +101,12 @@ def run_bridge(raw: dict, *, mode: str = "lockstep", kill_at: float | None = Non
         ex.add_node(bridge)
         killed = None
         deadline = time.monotonic() + wall_limit
+        mark = None
 
         def finished() -> bool:
-            nonlocal killed
+            nonlocal killed, mark
+            if mark is None and bridge.core.k >= 1:
+                mark = CpuMark(procs, bridge.core.k)
             if kill_at is not None and killed is None and bridge.core.k * \
                     scen.control_period >= kill_at:
                 os.kill(procs[-1].pid, signal.SIGKILL)
@@ -110,6 +115,8 @@ def run_bridge(raw: dict, *, mode: str = "lockstep", kill_at: float | None = Non
 
         try:
             LeanLoop(bridge, bridge.lean_group, ex).run(stop=finished)   # as the node's main()
+            if cpu is not None and mark is not None:
+                cpu.update(mark.per_step(bridge.core.k))
             return bridge.core.summary(), killed
         finally:
             ex.shutdown()
@@ -132,14 +139,24 @@ def main():
           "the floor) and the stock-rclpy probe (bench/stock_probe.py):")
     print(f"  {'modules':>7} {'steps/s':>8} {'missed':>7} {'floor':>6} {'ours/floor':>10} "
           f"{'stock':>6} {'ours/stock':>10}")
+    cpu_lines = []
     for n in args.sizes:
-        summary, _ = run_bridge(chain_raw(n, args.seconds, 1000.0))
+        ours_cpu, floor_cpu = {}, {}
+        summary, _ = run_bridge(chain_raw(n, args.seconds, 1000.0), cpu=ours_cpu)
         missed = sum(c["missed"] for c in summary["counters"].values())
-        floor = lean_steps_per_s(n, seconds=5.0)
+        floor = lean_steps_per_s(n, seconds=5.0, cpu=floor_cpu)
         stock = stock_steps_per_s(n, seconds=5.0)
         ours = summary["steps_per_s"]
         print(f"  {n:7d} {ours:8.0f} {missed:7d} {floor:6.0f} {ours / floor:10.2f} "
               f"{stock:6.0f} {ours / stock:10.2f}", flush=True)
+        cpu_lines.append(f"  {n:7d} {ours_cpu.get('bridge_us', 0):11.0f} "
+                         f"{ours_cpu.get('module_us', 0):11.0f} "
+                         f"{floor_cpu.get('bridge_us', 0):13.0f} "
+                         f"{floor_cpu.get('module_us', 0):13.0f}")
+    print("CPU per step [us] (user + system, every thread, from the first step on):")
+    print(f"  {'modules':>7} {'bridge':>11} {'a module':>11} {'floor bridge':>13} "
+          f"{'floor module':>13}")
+    print("\n".join(cpu_lines), flush=True)
     print("realtime mode, 3 module processes, late or missing commands:")
     for rate in (1000.0, 500.0):
         summary, _ = run_bridge(chain_raw(3, args.seconds, rate), mode="realtime")

@@ -27,7 +27,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from stock_probe import schedule_bridge, schedule_module, stop
+from stock_probe import CpuMark, schedule_bridge, schedule_module, stop
 
 from mrr_ftc_nodes import cdr
 from mrr_ftc_nodes.lean_loop import LeanGroup, LeanLoop
@@ -73,8 +73,9 @@ def run_module(name: str) -> None:
         rclpy.try_shutdown()
 
 
-def lean_steps_per_s(n: int, seconds: float = 5.0) -> float:
-    """Lockstep steps/s of the lean probe with ``n`` module processes (wall ``seconds``)."""
+def lean_steps_per_s(n: int, seconds: float = 5.0, cpu: dict | None = None) -> float:
+    """Lockstep steps/s of the lean probe with ``n`` module processes (wall ``seconds``);
+    ``cpu`` gets the CPU per step of the bridge and of a module (:class:`CpuMark`)."""
     procs = [subprocess.Popen([sys.executable, __file__, f"m{i + 1}"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
              for i in range(n)]
@@ -123,11 +124,14 @@ def lean_steps_per_s(n: int, seconds: float = 5.0) -> float:
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
                 raise TimeoutError("lean probe modules did not come up")
+        mark = CpuMark(procs, 0)
         state["t0"] = time.monotonic()
         publish_step()
         LeanLoop(node, group, executor).run(
             stop=lambda: state["end"] is not None or time.monotonic() > deadline + seconds)
         end = state["end"] or time.monotonic()
+        if cpu is not None:
+            cpu.update(mark.per_step(state["step"]))
         return (state["step"] - 1) / (end - state["t0"])
     finally:
         executor.shutdown()

@@ -13,6 +13,7 @@ measured in the same run. Scheduled like the project's nodes (:func:`schedule_mo
 from __future__ import annotations
 
 import os
+import resource
 import signal
 import subprocess
 import sys
@@ -127,6 +128,33 @@ def stock_steps_per_s(n: int, seconds: float = 5.0) -> float:
         node.destroy_node()
         rclpy.try_shutdown()
         stop(procs)
+
+
+def cpu_seconds(pid: int | None = None) -> float:
+    """User + system CPU time so far of process ``pid`` (default: this one), all threads."""
+    if pid is None:
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        return usage.ru_utime + usage.ru_stime
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()      # after the command name
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+class CpuMark:
+    """CPU times of this process (the bridge) and of ``procs`` (the modules) now;
+    :meth:`per_step` gives each one's CPU per step since, in µs."""
+
+    def __init__(self, procs: list[subprocess.Popen], step: int):
+        self.procs, self.step = procs, step
+        self.bridge = cpu_seconds()
+        self.modules = [cpu_seconds(p.pid) for p in procs]
+
+    def per_step(self, step: int) -> dict:
+        steps = max(1, step - self.step)
+        modules = [1e6 * (cpu_seconds(p.pid) - c) / steps
+                   for p, c in zip(self.procs, self.modules, strict=True)]
+        return {"bridge_us": 1e6 * (cpu_seconds() - self.bridge) / steps,
+                "module_us": sum(modules) / len(modules) if modules else 0.0}
 
 
 def stop(procs: list[subprocess.Popen]) -> None:
