@@ -27,7 +27,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from stock_probe import CpuMark, schedule_bridge, schedule_module, stop
+from stock_probe import CpuMark, schedule_bridge, schedule_module, stop, wait_until_matched
 
 from mrr_ftc_nodes import cdr
 from mrr_ftc_nodes.lean_loop import LeanGroup, LeanLoop
@@ -118,17 +118,13 @@ def lean_steps_per_s(n: int, seconds: float = 5.0, cpu: dict | None = None) -> f
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        deadline = time.monotonic() + 60.0
-        while any(p.get_subscription_count() == 0 for p in (*enc.values(), *tq.values())) \
-                or any(s.get_publisher_count() == 0 for s in node.subscriptions):
-            executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                raise TimeoutError("lean probe modules did not come up")
+        wait_until_matched(node, executor, [*enc.values(), *tq.values()], "lean probe modules")
+        limit = time.monotonic() + seconds + 60.0      # a lost sample stalls the lockstep
         mark = CpuMark(procs, 0)
         state["t0"] = time.monotonic()
         publish_step()
         LeanLoop(node, group, executor).run(
-            stop=lambda: state["end"] is not None or time.monotonic() > deadline + seconds)
+            stop=lambda: state["end"] is not None or time.monotonic() > limit)
         end = state["end"] or time.monotonic()
         if cpu is not None:
             cpu.update(mark.per_step(state["step"]))

@@ -100,12 +100,7 @@ def stock_steps_per_s(n: int, seconds: float = 5.0) -> float:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        deadline = time.monotonic() + 60.0
-        while any(p.get_subscription_count() == 0 for p in (*enc.values(), *tq.values())) \
-                or any(s.get_publisher_count() == 0 for s in node.subscriptions):
-            executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                raise TimeoutError("probe modules did not come up")
+        wait_until_matched(node, executor, [*enc.values(), *tq.values()], "probe modules")
         steps, t0 = 0, time.monotonic()
         while time.monotonic() - t0 < seconds:
             pacer.pace()
@@ -128,6 +123,18 @@ def stock_steps_per_s(n: int, seconds: float = 5.0) -> float:
         node.destroy_node()
         rclpy.try_shutdown()
         stop(procs)
+
+
+def wait_until_matched(node: Node, executor, publishers: list, what: str,
+                       timeout: float = 60.0) -> None:
+    """Spin ``executor`` until every one of ``publishers`` and of ``node``'s subscriptions
+    is matched; TimeoutError naming ``what`` after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while any(p.get_subscription_count() == 0 for p in publishers) \
+            or any(s.get_publisher_count() == 0 for s in node.subscriptions):
+        executor.spin_once(timeout_sec=0.05)
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{what} did not come up")
 
 
 def cpu_seconds(pid: int | None = None) -> float:
