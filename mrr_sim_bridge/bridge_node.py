@@ -115,12 +115,14 @@ class BridgeNode(Node):
                                    record=record, detach_grace=cfg.detach_grace)
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
-        # Every thread at SCHED_FIFO, the stepping one included; in lockstep, a run that is
-        # CPU-bound by design, the Pacer leaves lockstep_yield of the machine to the other
-        # processes (see core/latency.py).
+        # The stepping thread at SCHED_FIFO in realtime, and in lockstep with lockstep_fifo
+        # (a lockstep run is CPU-bound by design: the Pacer then leaves lockstep_yield of the
+        # machine to the other processes); otherwise only the DDS threads, which block, and at
+        # FIFO take in the modules' commands and liveliness on time (see core/latency.py).
         self.latency = cfg.latency
-        self.latency_main_thread = True
-        self.pacer = Pacer(cfg.lockstep_yield if cfg.mode == "lockstep" else 0.0)
+        paced = cfg.mode == "lockstep" and cfg.lockstep_fifo
+        self.latency_main_thread = cfg.mode == "realtime" or paced
+        self.pacer = Pacer(cfg.lockstep_yield if paced else 0.0)
         self.wait_for = cfg.wait_for_modules
         self.start_timeout = cfg.start_timeout
         self.realtime_factor = cfg.realtime_factor

@@ -80,10 +80,16 @@ class BridgeConfig:
                                  "diagnostics), the control uses the sample stamps, and each "
                                  "/clock message costs every use_sim_time node a callback [s]",
                                  ge=0.0, le=1.0)
-    lockstep_yield: float = _fixed(0.1, "lockstep: share of the wall time the stepping loop "
-                                   "(at SCHED_FIFO with latency.rt_priority) leaves to every "
-                                   "other process, as a pause every 10 ms of stepping; 0 = "
-                                   "never pauses (core/latency.py, Pacer) [-]", ge=0.0, le=0.9)
+    lockstep_fifo: bool = _fixed(False, "lockstep: run the stepping loop at SCHED_FIFO "
+                                 "(latency.rt_priority) too, pausing lockstep_yield of the wall "
+                                 "time for the other processes: about 1.5x the steps/s here, but "
+                                 "a neighbour of a base module whose link was cut and healed "
+                                 "raised a false flag in some runs (README, Limits); off: the "
+                                 "loop at the normal policy, its DDS threads at FIFO [-]")
+    lockstep_yield: float = _fixed(0.1, "lockstep_fifo: share of the wall time the stepping "
+                                   "loop leaves to every other process, as a pause every 10 ms "
+                                   "of stepping; 0 = never pauses (core/latency.py, Pacer) [-]",
+                                   ge=0.0, le=0.9)
     latency: LatencyConfig = LatencyConfig()
     summary_file: str = _fixed("", "write the end-of-run summary (steps, counters, "
                                "reconfigurations) there as JSON, atomically; '' = only log it "

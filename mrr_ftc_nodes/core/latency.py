@@ -2,9 +2,10 @@
 
 Both nodes declare :class:`LatencyConfig` as their ``latency.*`` parameters and their
 ``main()`` applies it once the node is built (:func:`apply`), before the loop runs; a node
-built in-process (tests, composition) changes nothing of its host process. The CLI's
-CPU-bound helpers (the demo's monitor, ``mrr record``) apply it to their DDS threads only
-(``main_thread=False``): their DDS threads block, and at FIFO take in the messages on time.
+built in-process (tests, composition) changes nothing of its host process. The lockstep
+bridge without ``lockstep_fifo`` and the CLI's CPU-bound helpers (the demo's monitor,
+``mrr record``) apply it to their DDS threads only (``main_thread=False``): their DDS threads
+block, and at FIFO take in the messages on time.
 
 * ``rt_priority`` > 0 (default 50, as ros2_control's control node uses): ``SCHED_FIFO`` at
   that priority for every thread of the process, the DDS transport's receive threads
@@ -20,8 +21,9 @@ CPU-bound helpers (the demo's monitor, ``mrr record``) apply it to their DDS thr
   type support and the node itself are large); with ``gc_threshold`` the young-generation
   threshold (700 by default) is raised so that collections are rarer.
 
-* a **lockstep bridge** runs its stepping thread at that priority too, and leaves a share of
-  the machine to every other process with a :class:`Pacer` (``lockstep_yield``): a lockstep
+* a **lockstep bridge** with ``lockstep_fifo`` (the demo's) runs its stepping thread at that
+  priority too, and leaves a share of the machine to every other process with a
+  :class:`Pacer` (``lockstep_yield``): a lockstep
   run is CPU-bound by design (it steps as fast as the modules answer), and without the pause
   a FIFO loop takes both cores from every ordinary process (a CLI command's start-up takes
   many times as long). At the normal policy the loop loses the CPU to the FIFO threads of

@@ -264,7 +264,8 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
                                    f"{logs}")
         # recorded: the bridge exits once the last step is answered, and the end of the run
         # is that exit (the modules' last records are out by then)
-        start("sim_bridge", bridge_command(scen_file, plan.policy, plan.mode,
+        # lockstep_fifo: the demo's kill is a restarted process, not a healed link (README)
+        start("sim_bridge", bridge_command(scen_file, plan.policy, plan.mode, lockstep_fifo=True,
                                            **({"exit_on_done": True} if plan.mcap else {})))
         end = scen.duration - scen.control_period
 

@@ -152,9 +152,14 @@ def parameters_and_faults(ros):
     assert ros.spin_until(lambda: bridge.core.payload_mass == 2.0, timeout=5.0)
     assert bridge.core.plant.payload_mass == 2.0
     assert not bridge.set_parameters([Parameter("mode", value="realtime")])[0].successful
-    # lockstep is CPU-bound: FIFO for every thread, the stepping one paced (lockstep_yield)
-    assert bridge.latency.rt_priority > 0 and bridge.latency_main_thread is True
-    assert bridge.pacer.pause_s == pytest.approx(PACER_SLICE_S * 0.1 / 0.9)
+    # lockstep is CPU-bound: FIFO for its DDS threads only, unless lockstep_fifo (then paced)
+    assert bridge.latency.rt_priority > 0 and bridge.latency_main_thread is False
+    assert bridge.pacer.pause_s == 0.0
+    fifo = BridgeNode(scenario=scen, context=ros.context, parameter_overrides=[
+        Parameter("lockstep_fifo", value=True)])
+    assert fifo.latency_main_thread is True
+    assert fifo.pacer.pause_s == pytest.approx(PACER_SLICE_S * 0.1 / 0.9)
+    fifo.destroy_node()
     statuses = []
     listener = ros.add(rclpy.create_node("diag_listener", context=ros.context))
     listener.create_subscription(DiagnosticArray, "/diagnostics",
