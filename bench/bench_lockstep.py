@@ -17,6 +17,7 @@ modules copy the Section V module entries. Prints figures; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import os
 import signal
@@ -85,8 +86,8 @@ def start_modules(raw: dict, folder: Path,
 
 def run_bridge(raw: dict, *, mode: str = "lockstep", kill_at: float | None = None,
                wall_limit: float = 600.0, folder: Path | None = None,
-               extra_args=lambda name: [], cpu: dict | None = None
-               ) -> tuple[dict, float | None]:
+               extra_args=lambda name: [], cpu: dict | None = None,
+               lockstep_fifo: bool = False) -> tuple[dict, float | None]:
     """Run one bridge with module processes; return its summary and the SIGKILL time.
     The modules' files go to ``folder`` (default: a temporary one); ``cpu`` gets the CPU per
     step of the bridge and of a module from the first step on (stock_probe.CpuMark)."""
@@ -95,8 +96,12 @@ def run_bridge(raw: dict, *, mode: str = "lockstep", kill_at: float | None = Non
         scen = scenario_mod.from_dict(raw)
         rclpy.init()
         bridge = BridgeNode(scenario=scen, parameter_overrides=[
-            Parameter("mode", value=mode), Parameter("start_timeout", value=60.0)])
-        latency.apply(bridge.latency, main_thread=bridge.latency_main_thread)  # as main()
+            Parameter("mode", value=mode), Parameter("start_timeout", value=60.0),
+            Parameter("lockstep_fifo", value=lockstep_fifo)])
+        # as main() (the main thread set back first: a run before may have left it at FIFO)
+        with contextlib.suppress(PermissionError, OSError, AttributeError):
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        latency.apply(bridge.latency, main_thread=bridge.latency_main_thread)
         ex = SingleThreadedExecutor()
         ex.add_node(bridge)
         killed = None
@@ -129,6 +134,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated s per run")
     parser.add_argument("--sizes", type=int, nargs="*", default=[3, 6, 12])
+    parser.add_argument("--lockstep-fifo", action="store_true",
+                        help="the bridge's lockstep_fifo (stepping loop at FIFO, paced), the "
+                        "probes' bridges scheduled alike")
     args = parser.parse_args()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 90))
@@ -142,10 +150,11 @@ def main():
     cpu_lines = []
     for n in args.sizes:
         ours_cpu, floor_cpu = {}, {}
-        summary, _ = run_bridge(chain_raw(n, args.seconds, 1000.0), cpu=ours_cpu)
+        summary, _ = run_bridge(chain_raw(n, args.seconds, 1000.0), cpu=ours_cpu,
+                                lockstep_fifo=args.lockstep_fifo)
         missed = sum(c["missed"] for c in summary["counters"].values())
-        floor = lean_steps_per_s(n, seconds=5.0, cpu=floor_cpu)
-        stock = stock_steps_per_s(n, seconds=5.0)
+        floor = lean_steps_per_s(n, seconds=5.0, cpu=floor_cpu, fifo=args.lockstep_fifo)
+        stock = stock_steps_per_s(n, seconds=5.0, fifo=args.lockstep_fifo)
         ours = summary["steps_per_s"]
         print(f"  {n:7d} {ours:8.0f} {missed:7d} {floor:6.0f} {ours / floor:10.2f} "
               f"{stock:6.0f} {ours / stock:10.2f}", flush=True)

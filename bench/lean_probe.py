@@ -73,9 +73,11 @@ def run_module(name: str) -> None:
         rclpy.try_shutdown()
 
 
-def lean_steps_per_s(n: int, seconds: float = 5.0, cpu: dict | None = None) -> float:
-    """Lockstep steps/s of the lean probe with ``n`` module processes (wall ``seconds``);
-    ``cpu`` gets the CPU per step of the bridge and of a module (:class:`CpuMark`)."""
+def lean_steps_per_s(n: int, seconds: float = 5.0, cpu: dict | None = None,
+                     fifo: bool = False) -> float:
+    """Lockstep steps/s of the lean probe with ``n`` module processes (wall ``seconds``),
+    its bridge scheduled as ``schedule_bridge(fifo)``; ``cpu`` gets the CPU per step of the
+    bridge and of a module (:class:`CpuMark`)."""
     procs = [subprocess.Popen([sys.executable, __file__, f"m{i + 1}"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
              for i in range(n)]
@@ -114,7 +116,7 @@ def lean_steps_per_s(n: int, seconds: float = 5.0, cpu: dict | None = None) -> f
     for m in names:
         node.create_subscription(JointState, f"/lean_probe/{m}/command", on_command,
                                  COMMAND_QOS, callback_group=group, raw=True)
-    pacer = schedule_bridge()
+    pacer = schedule_bridge(fifo)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:

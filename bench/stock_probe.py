@@ -12,6 +12,7 @@ measured in the same run. Scheduled like the project's nodes (:func:`schedule_mo
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import resource
 import signal
@@ -39,12 +40,16 @@ def schedule_module() -> None:
     latency.apply(LatencyConfig())
 
 
-def schedule_bridge() -> Pacer:
-    """As the lockstep bridge's main() once its node exists: every thread at SCHED_FIFO
-    where permitted; returns the Pacer that leaves the bridge's default ``lockstep_yield`` to
-    other processes (``pace()`` before each step, as the bridge does)."""
-    latency.apply(LatencyConfig())
-    return Pacer(BridgeConfig().lockstep_yield)
+def schedule_bridge(fifo: bool = False) -> Pacer:
+    """As the lockstep bridge's main() once its node exists: its DDS threads at SCHED_FIFO
+    where permitted, its stepping (main) thread too with ``fifo`` (``lockstep_fifo``), else
+    at the normal policy (set back first: a run before may have left it at FIFO); returns
+    the bridge's Pacer (``pace()`` before each step, as the bridge does)."""
+    if not fifo:
+        with contextlib.suppress(PermissionError, OSError, AttributeError):
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    latency.apply(LatencyConfig(), main_thread=fifo)
+    return Pacer(BridgeConfig().lockstep_yield if fifo else 0.0)
 
 
 def run_module(name: str) -> None:
@@ -77,8 +82,9 @@ def run_module(name: str) -> None:
         rclpy.try_shutdown()
 
 
-def stock_steps_per_s(n: int, seconds: float = 5.0) -> float:
-    """Lockstep steps/s of the stock probe with ``n`` module processes (wall ``seconds``)."""
+def stock_steps_per_s(n: int, seconds: float = 5.0, fifo: bool = False) -> float:
+    """Lockstep steps/s of the stock probe with ``n`` module processes (wall ``seconds``),
+    its bridge scheduled as :func:`schedule_bridge` (``fifo``)."""
     procs = [subprocess.Popen([sys.executable, __file__, f"m{i + 1}"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
              for i in range(n)]
@@ -96,7 +102,7 @@ def stock_steps_per_s(n: int, seconds: float = 5.0) -> float:
 
     for m in names:
         node.create_subscription(JointState, f"/probe/{m}/command", on_command, QOS)
-    pacer = schedule_bridge()
+    pacer = schedule_bridge(fifo)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
