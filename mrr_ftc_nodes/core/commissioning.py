@@ -98,8 +98,6 @@ class Envelope(NamedTuple):
         return line if line < self.ceiling else self.ceiling
 
 
-
-
 class ChannelFit:
     """Largest |x| away from stick and per stick-indicator bin, for one channel."""
 
