@@ -69,7 +69,6 @@ from rclpy.parameter import Parameter
 
 from mrr_ftc_nodes import protocol
 from mrr_ftc_nodes.core import latency
-from mrr_ftc_nodes.core.latency import LatencyConfig
 from mrr_ftc_nodes.lean_loop import STALL_WARN_S, LeanLoop
 from mrr_ftc_nodes.share import configure_dds
 from mrr_ftc_nodes.state_store import read_events
@@ -346,7 +345,7 @@ class Bench:
     def start(self, module: str) -> subprocess.Popen:
         proc = subprocess.Popen(self.commands[module], env=self.env, stdout=self.log,
                                 stderr=subprocess.STDOUT)
-        latency.start_at_fifo(proc.pid, LatencyConfig().rt_priority)    # as the demo does
+        latency.start_at_fifo(proc.pid)         # as the demo does
         self.procs[module] = proc
         self.all_procs.append(proc)
         return proc

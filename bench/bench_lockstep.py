@@ -17,7 +17,6 @@ modules copy the Section V module entries. Prints figures; asserts nothing.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import copy
 import os
 import signal
@@ -98,10 +97,7 @@ def run_bridge(raw: dict, *, mode: str = "lockstep", kill_at: float | None = Non
         bridge = BridgeNode(scenario=scen, parameter_overrides=[
             Parameter("mode", value=mode), Parameter("start_timeout", value=60.0),
             Parameter("lockstep_fifo", value=lockstep_fifo)])
-        # as main() (the main thread set back first: a run before may have left it at FIFO)
-        with contextlib.suppress(PermissionError, OSError, AttributeError):
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-        latency.apply(bridge.latency, main_thread=bridge.latency_main_thread)
+        latency.apply(bridge.latency, main_thread=bridge.latency_main_thread)  # as main()
         ex = SingleThreadedExecutor()
         ex.add_node(bridge)
         killed = None

@@ -12,7 +12,6 @@ measured in the same run. Scheduled like the project's nodes (:func:`schedule_mo
 """
 from __future__ import annotations
 
-import contextlib
 import os
 import resource
 import signal
@@ -43,11 +42,8 @@ def schedule_module() -> None:
 def schedule_bridge(fifo: bool = False) -> Pacer:
     """As the lockstep bridge's main() once its node exists: its DDS threads at SCHED_FIFO
     where permitted, its stepping (main) thread too with ``fifo`` (``lockstep_fifo``), else
-    at the normal policy (set back first: a run before may have left it at FIFO); returns
-    the bridge's Pacer (``pace()`` before each step, as the bridge does)."""
-    if not fifo:
-        with contextlib.suppress(PermissionError, OSError, AttributeError):
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    at the normal policy; returns the bridge's Pacer (``pace()`` before each step, as the
+    bridge does)."""
     latency.apply(LatencyConfig(), main_thread=fifo)
     return Pacer(BridgeConfig().lockstep_yield if fifo else 0.0)
 

@@ -64,10 +64,11 @@ class LatencyConfig:
 
 def set_fifo(priority: int, *, main_thread: bool = True) -> int:
     """SCHED_FIFO at ``priority`` for every thread of this process now (but the main one
-    unless ``main_thread``); the number of threads set. With ``SCHED_RESET_ON_FORK``
-    neither child processes nor threads started later inherit it (a process started from
-    here, e.g. a CLI command's Python start-up, must not run at the nodes' priority): call
-    it once the node and its DDS threads exist."""
+    unless ``main_thread``: that one is set to the normal policy, which a process started at
+    FIFO by :func:`start_at_fifo` would otherwise keep); the number of threads set to FIFO.
+    With ``SCHED_RESET_ON_FORK`` neither child processes nor threads started later inherit
+    it (a process started from here, e.g. a CLI command's Python start-up, must not run at
+    the nodes' priority): call it once the node and its DDS threads exist."""
     param = os.sched_param(priority)
     policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
     try:
@@ -76,6 +77,7 @@ def set_fifo(priority: int, *, main_thread: bool = True) -> int:
         tids = [0]
     if not main_thread:
         tids = [t for t in tids if t not in (0, os.getpid())]
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))   # always permitted
     for tid in tids:
         try:
             os.sched_setscheduler(tid, policy, param)
@@ -105,7 +107,7 @@ def set_timer_slack(ns: int) -> int:
     return done
 
 
-def start_at_fifo(pid: int, priority: int) -> bool:
+def start_at_fifo(pid: int, priority: int = LatencyConfig().rt_priority) -> bool:
     """SCHED_FIFO at ``priority`` for the node process ``pid`` that this one has just started
     (only its main thread exists then; the threads it starts inherit it until its ``main()``
     applies its own settings): its start-up, the Python imports and the discovery, is not

@@ -228,7 +228,7 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
         log = (logs / f"{name}.log").open("a")
         procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
         if name != "recorder":            # a node; the recorder's loop stays at normal
-            latency.start_at_fifo(procs[name].pid, LatencyConfig().rt_priority)
+            latency.start_at_fifo(procs[name].pid)
         return procs[name]
 
     rclpy.init()
@@ -238,7 +238,7 @@ def run_demo(plan: DemoPlan, out_dir: Path) -> DemoResult:
                           event_log=state_dir / EVENT_LOG)
     # its DDS threads scheduled like the nodes it records, once they exist (they do not
     # inherit); its loop, CPU-bound at 1 kHz, at the normal policy, in the share of the
-    # machine the lockstep bridge leaves (lockstep_yield)
+    # machine the demo's lockstep bridge leaves (lockstep_fifo, lockstep_yield)
     for line in latency.apply(LatencyConfig(), main_thread=False):
         print(line)
     executor = SingleThreadedExecutor()

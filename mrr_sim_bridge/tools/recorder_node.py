@@ -119,7 +119,7 @@ def record(out: Path, duration: float | None = None, out_stream=sys.stdout) -> d
     node = RecorderNode(writer)
     # its DDS threads (once they exist) at the nodes' priority, so that what the nodes send
     # is received into the deep history; its loop is CPU-bound and stays at the normal
-    # policy, in the share of the machine a lockstep bridge leaves (lockstep_yield)
+    # policy like a lockstep bridge's by default (with lockstep_fifo: in the share it leaves)
     for line in latency.apply(LatencyConfig(), main_thread=False):
         print(line, file=out_stream)
     executor = SingleThreadedExecutor()

@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mrr_ftc_nodes.core import latency
-from mrr_ftc_nodes.core.latency import LatencyConfig
 from mrr_ftc_nodes.state_store import read_events
 from mrr_sim_bridge import scenario as scenario_mod
 from mrr_sim_bridge.scenario_files import apply_overrides, resolve_config
@@ -136,7 +135,7 @@ def run_soak(plan: SoakPlan, folder: Path) -> SoakResult:
     def start(name: str, cmd: list[str]) -> None:
         with (logs / f"{name}.log").open("w") as log:
             procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
-        latency.start_at_fifo(procs[name].pid, LatencyConfig().rt_priority)
+        latency.start_at_fifo(procs[name].pid)
 
     rss: dict[str, list[tuple[float, int]]] = {}
     exit_codes: dict[str, int | None] = {}

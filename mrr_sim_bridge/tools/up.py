@@ -50,7 +50,6 @@ from std_msgs.msg import Bool
 
 from mrr_ftc_nodes import protocol
 from mrr_ftc_nodes.core import latency
-from mrr_ftc_nodes.core.latency import LatencyConfig
 from mrr_ftc_nodes.core.names import MODES, POLICIES
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_sim_bridge import scenario as scenario_mod
@@ -117,7 +116,7 @@ class Children:
             proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, process_group=0,
                                     preexec_fn=_die_with_parent)
-        latency.start_at_fifo(proc.pid, LatencyConfig().rt_priority)   # every child a node
+        latency.start_at_fifo(proc.pid)         # every child a node
         self.procs[name] = proc
         return proc
 

@@ -102,6 +102,16 @@ def test_a_node_process_is_started_at_fifo_and_its_later_threads_inherit_it():
     assert os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK == os.SCHED_OTHER
 
 
+def test_a_process_started_at_fifo_leaves_it_on_its_main_thread_when_asked():
+    """mrr up starts the lockstep bridge at FIFO (start_at_fifo); without lockstep_fifo its
+    main() applies main_thread=False, which must put the stepping thread back to normal."""
+    out = run_lines(
+        "os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(5)); "
+        "print(apply(LatencyConfig(rt_priority=5, gc_freeze=False), main_thread=False)[0]); "
+        "print(os.sched_getscheduler(0) == os.SCHED_OTHER)")
+    assert out[1] == "True", out
+
+
 class FakeClock:
     def __init__(self):
         self.now = 0.0
