@@ -28,6 +28,11 @@ rule, and is refused when set at run time. A marginal configuration is logged an
 WARN on ``/diagnostics``. Parameters set at run time rebuild the core's configuration
 (estimates and detector state start afresh; the counters of the report go on).
 
+The encoder's ``effort[0]``, where the bridge puts the command it applied over the period
+the sample ends (a drive's torque report), tells the core when the joint is held (zero
+while our last command was not: brake, limp, probation; :mod:`mrr_ftc_nodes.core.module`):
+logged, WARN "held" on ``/diagnostics``. An encoder without effort says nothing.
+
 Measurements that stop for ``input.timeout`` put the module in the safe state (zero command,
 STALE); that is logged as an ERROR while the sample publisher is still there (a stalled
 bridge), as INFO once it left (the bridge drops its sample writers at the end of its run).
@@ -127,7 +132,7 @@ class JointModuleNode(Node):
         self._fault_on_disk: bool | None = None
         self._fault_published: bool | None = None
         self._record_t: float | None = None      # sim time of the last residual record
-        self._encoder_layout = cdr.JointStateDecoder(module, [module], 1, 1)
+        self._encoder_layout = cdr.JointStateDecoder(module, [module], 1, 1, 1)  # the bridge's
         self._torque_layout = cdr.WrenchStampedDecoder(module)
         self._command_bytes = cdr.JointStateTemplate(module, [module], n_effort=1)
         self._record_bytes = cdr.JointStateTemplate(module, protocol.RESIDUAL_FIELDS,
@@ -285,11 +290,17 @@ class JointModuleNode(Node):
                                        "before the last one: new time base, estimates kept")
             else:
                 self.get_logger().info("measurements are back: leaving the stale state")
-        if enc.names != (self.module,) or len(enc.position) != 1 or len(enc.velocity) != 1:
-            out = self.core.reject(f"encoder: expected name [{self.module}] with one position "
-                                   f"and one velocity, got name {list(enc.names)}")
+        if enc.names != (self.module,) or len(enc.position) != 1 or len(enc.velocity) != 1 \
+                or len(enc.effort) > 1:
+            out = self.core.reject(f"encoder: expected name [{self.module}] with one position, "
+                                   "one velocity and at most one effort, got name "
+                                   f"{list(enc.names)}")
         else:
-            out = self.core.step(t, enc.position[0], enc.velocity[0], torque.tz)
+            held = self.core.held
+            out = self.core.step(t, enc.position[0], enc.velocity[0], torque.tz,
+                                 enc.effort[0] if enc.effort else None)
+            if self.core.held != held:
+                self._log_hold(t)
         self._cmd_pub.publish(self._command_bytes.pack(sec, nanosec, effort=(out.tau_c,)))
         self._last = out                    # the last step's output, for tests and tools
         accepted = out.state == OK
@@ -329,6 +340,14 @@ class JointModuleNode(Node):
             sec, nanosec, [values[k] for k in protocol.RESIDUAL_FIELDS]))
 
     # --- robustness -------------------------------------------------------------------
+    def _log_hold(self, t: float) -> None:
+        if self.core.held:
+            self.get_logger().warn(f"t = {t:.3f} s: the drive applies none of our commands "
+                                   "(the joint is held): hand-over at every sample")
+        else:
+            self.get_logger().info(f"t = {t:.3f} s: the drive applies our commands again")
+        self._publish_diagnostics()
+
     def _check_stale(self) -> None:
         """Safe state when measurements stop: zero command, diagnostics STALE."""
         if self._last_sample_wall is None or self.core.stale:

@@ -7,7 +7,10 @@ so that namespacing and remapping work:
 topic                type                             content
 ===================  ===============================  =========================================
 ``encoder``          ``sensor_msgs/JointState``       ``position[0]`` q [rad], ``velocity[0]``
-                                                      qdot [rad/s]; stamp = sample time
+                                                      qdot [rad/s], ``effort[0]`` (optional)
+                                                      the command applied over the period
+                                                      this sample ends [N m], 0 while the
+                                                      joint is held; stamp = sample time
 ``torque``           ``geometry_msgs/WrenchStamped``  raw torque-sensor output in
                                                       ``wrench.torque.z``; same stamp
 ``command``          ``sensor_msgs/JointState``       ``effort[0]`` tau_c [N m, motor side];
@@ -108,13 +111,16 @@ def stamp_key(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def encoder_msg(module: str, t: float, q: float, qdot: float) -> JointState:
+def encoder_msg(module: str, t: float, q: float, qdot: float,
+                applied: float | None = None) -> JointState:
     msg = JointState()
     msg.header.stamp = to_stamp(t)
     msg.header.frame_id = module
     msg.name = [module]
     msg.position = [q]
     msg.velocity = [qdot]
+    if applied is not None:
+        msg.effort = [applied]
     return msg
 
 

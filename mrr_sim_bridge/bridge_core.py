@@ -9,6 +9,11 @@ node (``bridge_node``) only moves messages and calls, for each control step k:
 1. :meth:`BridgeCore.begin_step` -- release modules that came back, apply the scenario
    events due at ``t_k`` (``StepGrid.time``), then the queued run-time changes, read the
    sensors; returns the samples to publish (one per attached module);
+   Each sample carries the module's command applied over the period it ends
+   (``Sample.applied``, the encoder's ``effort[0]``): 0 while its policy holds the joint
+   (brake, limp, detach pending) and through a probation, so that the module does not run
+   its hand-over on across commands that were not applied
+   (:class:`mrr_ftc_nodes.core.module.JointModuleCore`);
 2. :meth:`BridgeCore.offer_command` for each command received -- accepted only with the stamp
    of step k (key ``round(t_k 1e9)`` = ``protocol.stamp_key(protocol.to_stamp(t_k))``), the
    right name/length and a finite effort; anything else is counted and ignored;
@@ -158,6 +163,7 @@ class BridgeCore:
         self._loss = LossChannel(scenario.message_loss, self.names)
         self._reference = {m.hardware.name: m.trajectory for m in scenario.modules}
         self.tracking = {n: [0.0, 0.0, 0] for n in self.names}   # max |e|, sum e^2, count
+        self._applied = dict.fromkeys(self.names, 0.0)  # command applied over the last period
         self._command_lost: set[str] = set()
 
     # ------------------------------------------------------------------ live set
@@ -335,8 +341,10 @@ class BridgeCore:
         drops = self._loss.draw()                          # every step, as runner.run
         if self.plant is not None:
             sensors = self.plant.read_sensors()
+            applied = self._applied
             self._samples = tuple(
-                Sample(n, s.q, s.qdot, s.tau_s, not drops[n].encoder, not drops[n].torque)
+                Sample(n, s.q, s.qdot, s.tau_s, not drops[n].encoder, not drops[n].torque,
+                       applied[n])
                 for n, s in zip(self.plant_names, sensors, strict=True))
         else:
             self._samples = ()
@@ -459,6 +467,7 @@ class BridgeCore:
             commands = [self._cmd[n] if n in live and n not in probation else 0.0
                         for n in self.plant_names]
             actuate(self.plant, commands, self.substeps)
+            self._applied.update(zip(self.plant_names, commands, strict=True))
         if self.record:
             self._record(commands)
         self.k += 1

@@ -1,6 +1,7 @@
 """ROS 2 simulation bridge node ``/mrr/sim_bridge``: the chain physics behind the module topics.
 
-Publishes ``/clock`` and, per attached module ``m``, ``/mrr/<m>/encoder`` and
+Publishes ``/clock`` and, per attached module ``m``, ``/mrr/<m>/encoder`` (with the command
+applied over the last period as its effort, 0 while the joint is held) and
 ``/mrr/<m>/torque`` stamped with t_k = k dt; for RViz and robot_state_publisher also
 ``/joint_states`` (every joint's true position, velocity and tau_J, with each ``/clock``) and
 ``/robot_description`` (the chain's URDF, transient local); subscribes ``/mrr/<m>/command``
@@ -166,7 +167,7 @@ class BridgeNode(Node):
             self._tq_pub[m] = self.create_publisher(
                 WrenchStamped, protocol.topic(m, protocol.TORQUE), protocol.STREAM_QOS,
                 event_callbacks=quiet)
-            self._enc_bytes[m] = cdr.JointStateTemplate(m, [m], 1, 1)
+            self._enc_bytes[m] = cdr.JointStateTemplate(m, [m], 1, 1, 1)   # + applied
             self._tq_bytes[m] = cdr.WrenchStampedTemplate(m)
             self._cmd_sub[m] = self.create_subscription(
                 JointState, protocol.topic(m, protocol.COMMAND), self._command_cb(m),
@@ -407,8 +408,8 @@ class BridgeNode(Node):
         sec, nanosec = divmod(step.key, NS_PER_S)
         for s in step.samples:
             if s.encoder:
-                self._enc_pub[s.name].publish(
-                    self._enc_bytes[s.name].pack(sec, nanosec, (s.q,), (s.qdot,)))
+                self._enc_pub[s.name].publish(self._enc_bytes[s.name].pack(
+                    sec, nanosec, (s.q,), (s.qdot,), (s.applied,)))
             if s.torque:
                 self._tq_pub[s.name].publish(self._tq_bytes[s.name].pack(sec, nanosec,
                                                                          tz=s.tau_s))

@@ -109,7 +109,8 @@ class Reconfiguration:
 @dataclass(frozen=True)
 class Sample:
     """One module's measurement of a step, published as its encoder and torque (each only
-    if not lost by the injected loss)."""
+    if not lost by the injected loss); ``applied``: its command applied over the period
+    this sample ends (0 while held, and before the first step), the encoder's effort."""
 
     name: str
     q: float
@@ -117,6 +118,7 @@ class Sample:
     tau_s: float
     encoder: bool = True
     torque: bool = True
+    applied: float = 0.0
 
 
 @dataclass(frozen=True)

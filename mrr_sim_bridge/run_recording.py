@@ -8,6 +8,8 @@ Written from the run's :class:`~mrr_sim_bridge.report.Recorder` (the record that
 topic                                  type                              when
 =====================================  ================================  ====================
 ``/mrr/<m>/encoder``                   ``sensor_msgs/JointState``        every control step
+                                       (effort: the command applied
+                                       over the period before)
 ``/mrr/<m>/torque``                    ``geometry_msgs/WrenchStamped``   every control step
 ``/mrr/<m>/command``                   ``sensor_msgs/JointState``        every control step
 ``/mrr/<m>/residual``                  ``sensor_msgs/JointState``        every control step
@@ -169,12 +171,15 @@ def write_mcap(path: Path, scenario: Scenario, rec: Recorder,
         dense: list[_DenseTopic] = []
         for name in rec.names:
             series = rec.data[name]
-            enc = cdr.JointStateTemplate(name, [name], 1, 1)
-            p_off, v_off, _ = enc.array_offsets
+            enc = cdr.JointStateTemplate(name, [name], 1, 1, 1)
+            p_off, v_off, e_off = enc.array_offsets
+            tau_c = rec.series(name, "tau_c")
+            applied = np.concatenate(([0.0], tau_c[:-1]))      # over the period before
             dense.append(_DenseTopic(w.channel(topic(name, ENCODER),
-                                               JOINT_STATE), enc.pack(0, 0, (0.0,), (0.0,)),
+                                               JOINT_STATE),
+                                     enc.pack(0, 0, (0.0,), (0.0,), (0.0,)),
                                      [(p_off, series["q"][:rec.size]),
-                                      (v_off, series[QDOT][:rec.size])]))
+                                      (v_off, series[QDOT][:rec.size]), (e_off, applied)]))
             tq = cdr.WrenchStampedTemplate(name)
             dense.append(_DenseTopic(w.channel(topic(name, TORQUE), WRENCH),
                                      tq.pack(0, 0), [(tq.wrench_offset + 40,

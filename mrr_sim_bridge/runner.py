@@ -104,7 +104,7 @@ def run(scenario: Scenario, out: Path | None = None, *, progress: bool = False,
             if lost.measurement:
                 q_d = core.trajectory(t)[0]
             else:
-                o = core.step(t, s.q, s.qdot, s.tau_s)
+                o = core.step(t, s.q, s.qdot, s.tau_s, held[i])   # as the encoder says
                 q_d, last[i] = o.q_d, (o.residual, float(o.fault), o.k_hat)
                 tested[names[i]][k] = core.detector.residual_threshold
                 if not lost.command:

@@ -11,6 +11,19 @@ friction holds it, and a zero command cannot inject energy), keeps its estimates
 and reports ``state = 'invalid_input'`` with the reason. The next valid sample resumes
 normal operation; the observer restarts from the measured velocity after a rejected sample
 so the gap cannot show up as a residual spike.
+
+Held joint: a sample may say which command was applied over the period it ends (``applied``:
+the bridge's encoder ``effort[0]``, as a drive reports its torque). Zero while this module's
+last command was not is a joint held by someone else (the bridge's brake, limp or detach
+policy, or the probation of a module back after a loss): the commands then computed are not
+applied, so neither the start blend nor the adaptation may run on across them (a blend that
+runs on while the joint is braked winds the command up, and the jolt at the release reaches
+the other modules through the chain: a neighbour read it as a torque-sensor fault). Each
+such sample starts the hand-over again (:meth:`JointModuleCore.resync`: the detector
+re-armed, the blend from the joint's state), and the first sample after the release
+continues from the last held one. Carried by the samples themselves, the hold is seen in
+order with them whatever the transport delivers late after a partition. A sample without
+``applied`` (the offline runner, another drive) infers nothing.
 """
 from __future__ import annotations
 
@@ -77,15 +90,22 @@ class JointModuleCore:
         self._residual = 0.0
         self._max_gap = max(config.input.max_gap, 5.0 * control_period)
         self._handing_over = False     # the start blend is still far from q_d
+        self.held = False              # the last sample said our command was not applied
+        self._last_command = 0.0       # the last step's tau_c (not reset by resync)
 
-    def step(self, t: float, q: float, qdot: float, tau_s: float) -> ModuleOutput:
-        """One control step from this module's own measurement at time ``t``."""
+    def step(self, t: float, q: float, qdot: float, tau_s: float,
+             applied: float | None = None) -> ModuleOutput:
+        """One control step from this module's own measurement at time ``t``; ``applied``:
+        the command applied over the period this sample ends, if the sample says."""
         t, q, qdot, tau_s = float(t), float(q), float(qdot), float(tau_s)
         reason = self._reject_reason(t, q, qdot, tau_s)
         if reason:
             return self.reject(reason)
         self.samples, self.stale, self._reason = self.samples + 1, False, ""
-        if self._t_prev is not None and t - self._t_prev > self._max_gap:
+        self.held = applied == 0.0 and self._last_command != 0.0
+        if self.held:
+            self.resync()                  # not applied: every sample starts the hand-over
+        elif self._t_prev is not None and t - self._t_prev > self._max_gap:
             self.resync()                  # cut off meanwhile: a hand-over, not a period
             self.gaps += 1
         first = self._t_prev is None
@@ -114,7 +134,7 @@ class JointModuleCore:
         out = self.controller.update(self.control_period, q, qdot, tau_s, q_d, qdot_d, qddot_d,
                                      adapt and not self.encoder_off)
         tau_c = 0.0 if self.encoder_off else out.tau_c
-        self._tau_applied = tau_c
+        self._tau_applied = self._last_command = tau_c
         return ModuleOutput(tau_c, residual, self._fault, rising, k_hat, q_d,
                             out.q_e, OK, "", self.fault_class)
 
@@ -192,7 +212,7 @@ class JointModuleCore:
         reported as ERROR with ``reason`` until a sample is accepted."""
         self.samples, self.rejected, self.stale = self.samples + 1, self.rejected + 1, False
         self._reason = reason
-        self._tau_applied = 0.0
+        self._tau_applied = self._last_command = 0.0
         self.observer.v = None
         self.isolation.restart()
         return ModuleOutput(0.0, self._residual, self._fault, False,
@@ -229,7 +249,8 @@ class JointModuleCore:
         """Take over the counters and the stale/refused state of the core this one replaces
         (a node rebuilds its core when parameters change; its report goes on)."""
         self.samples, self.rejected, self.gaps = previous.samples, previous.rejected, previous.gaps
-        self.stale, self._reason = previous.stale, previous._reason
+        self.stale, self._reason, self.held = previous.stale, previous._reason, previous.held
+        self._last_command = previous._last_command
 
     def status(self) -> st.Status:
         """Level, message and values of this module's health (``name`` left to the node)."""
@@ -243,6 +264,9 @@ class JointModuleCore:
             t0, cls = (self.isolation.detections[-1] if self.isolation.detections
                        else (self.detector.first_detection or 0.0, "unknown"))
             message = f"{cls} fault latched at t = {t0:.3f} s"
+        elif self.held:
+            level, state = st.WARN, "held"
+            message = "joint held: the drive applies none of its commands"
         elif self.samples == 0:
             level, message, state = st.OK, "waiting for measurements", "waiting"
         elif self.detector.commissioning:

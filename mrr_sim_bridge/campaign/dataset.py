@@ -50,7 +50,8 @@ def index_row(run: dict) -> dict:
 
 TOPIC_ROWS = (
     ("/mrr/<m>/encoder", "sensor_msgs/JointState",
-     "`position[0]` q [rad], `velocity[0]` measured q̇ [rad/s]", "every control step"),
+     "`position[0]` q [rad], `velocity[0]` measured q̇ [rad/s], `effort[0]` the command "
+     "applied over the period before [N m]", "every control step"),
     ("/mrr/<m>/torque", "geometry_msgs/WrenchStamped",
      "`wrench.torque.z`: joint-torque sensor output τ_s [N m]", "every step"),
     ("/mrr/<m>/command", "sensor_msgs/JointState", "`effort[0]`: motor command τ_c [N m]",

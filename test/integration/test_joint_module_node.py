@@ -115,6 +115,60 @@ def test_answers_each_measurement_with_a_command_of_the_same_stamp_and_latches_f
             node.destroy_node()
 
 
+def test_an_encoder_saying_the_command_was_not_applied_makes_a_held_joint():
+    """The bridge's encoder effort (the command applied over the last period): 0 while the
+    module's last command was not is a hold (WARN held), applied again is not; an effort
+    of two values is refused like any malformed sample."""
+    with ros_context() as (ctx, ex):
+        node = JointModuleNode("m1", context=ctx, parameter_overrides=[
+            Parameter("detector.threshold", value=0.05)])
+        probe = rclpy_node(ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        commands, statuses = [], []
+        probe.create_subscription(JointState, "/mrr/m1/command", commands.append,
+                                  protocol.COMMAND_QOS)
+        probe.create_subscription(DiagnosticArray, "/diagnostics",
+                                  lambda m: statuses.extend(m.status), 10)
+        enc = probe.create_publisher(JointState, "/mrr/m1/encoder", protocol.STREAM_QOS)
+        tor = probe.create_publisher(WrenchStamped, "/mrr/m1/torque", protocol.STREAM_QOS)
+
+        def sample(k, applied):
+            t = 0.5 + 0.001 * k
+            q = node.core.trajectory(0.5)[0]
+            many = isinstance(applied, list)
+            msg = protocol.encoder_msg("m1", t, q, 0.0, None if many else applied)
+            if many:
+                msg.effort = applied
+            tor.publish(protocol.torque_msg("m1", t, 0.0))
+            enc.publish(msg)
+            n = len(commands)
+            assert spin_until(ex, lambda: len(commands) > n)
+            return commands[-1].effort[0]
+
+        def state():
+            return {v.key: v.value for v in statuses[-1].values}["state"] if statuses else None
+
+        try:
+            assert spin_until(ex, lambda: enc.get_subscription_count() == 1
+                              and tor.get_subscription_count() == 1)
+            tau = sample(0, None)
+            assert tau != 0.0 and not node.core.held
+            sample(1, 0.0)
+            assert node.core.held
+            assert spin_until(ex, lambda: state() == "held")
+            assert statuses[-1].level == DiagnosticStatus.WARN
+            tau = sample(2, 0.0)
+            tau = sample(3, tau)                       # released: its command was applied
+            assert not node.core.held
+            assert spin_until(ex, lambda: state() == "ok")
+            rejected = node.core.rejected
+            assert sample(4, [tau, tau]) == 0.0 and node.core.rejected == rejected + 1
+        finally:
+            probe.destroy_node()
+            node.destroy_node()
+
+
 def test_rejects_parameter_change_out_of_range_at_run_time():
     with ros_context() as (ctx, ex):
         node = JointModuleNode("m1", context=ctx)

@@ -128,8 +128,8 @@ def answer_unlost(core, step, cores):
     """Each module with a complete (encoder, torque) pair steps its core and answers."""
     verdicts = {}
     for smp in step.samples:
-        if smp.encoder and smp.torque:
-            tau = cores[smp.name].step(step.t, smp.q, smp.qdot, smp.tau_s).tau_c
+        if smp.encoder and smp.torque:                 # as a module node steps it
+            tau = cores[smp.name].step(step.t, smp.q, smp.qdot, smp.tau_s, smp.applied).tau_c
             verdicts[smp.name] = core.offer_command(smp.name, step.key, [smp.name], [tau],
                                                     now=0.0)
     return verdicts
@@ -274,6 +274,8 @@ def test_brake_locks_a_lost_module_and_releases_it_on_return():
     # probation: its samples go out, it is not awaited, the brake holds until it answers
     step = core.begin_step(now=0.0)
     assert [s.name for s in step.samples] == ["m1", "m2", "m3"]
+    # each sample says what was applied over the last period: nothing on the braked joint
+    assert [s.applied for s in step.samples] == [1.0, 1.0, 0.0]
     assert core.awaiting == {"m1", "m2"} and core.locked["m3"] is True
     assert back.action == "pending"
     answer(core, step, only={"m1", "m2"})
@@ -288,10 +290,13 @@ def test_brake_locks_a_lost_module_and_releases_it_on_return():
     assert core.history["tau_c"][-1] == [1.0, 1.0, 0.0]      # not applied: still braked
     step = core.begin_step(now=0.0)                  # ... proves it gets them: released
     assert back.action == "release" and core.locked["m3"] is False
+
     assert core.awaiting == {"m1", "m2", "m3"} and not core.probation
+    assert [s.applied for s in step.samples] == [1.0, 1.0, 0.0]     # still braked before
     answer(core, step, value=2.0)
     core.finish_step()
     assert core.history["tau_c"][-1] == [2.0, 2.0, 2.0]
+    assert [s.applied for s in core.begin_step(now=0.0).samples] == [2.0, 2.0, 2.0]
     assert [r.kind for r in core.reconfigurations] == ["live"] * 3 + ["lost", "live"]
 
 
@@ -587,17 +592,22 @@ def test_bridge_core_imports_no_ros_package():
 
 
 def braked_interval_flags(max_gap: float, victim: str = "m3", at: float = 1.0,
-                          s: scenario.Scenario | None = None) -> dict[str, list[float]]:
+                          s: scenario.Scenario | None = None, applied: bool = True
+                          ) -> dict[str, list[float]]:
     """Section V in lockstep with the modules' cores; ``victim`` is braked for 0.3 s from
     ``at`` (lost: it gets no samples) and then answers again; the detections of every
     module."""
-    return braked_run(max_gap, victim, at, s)[0]
+    return braked_run(max_gap, victim, at, s, applied=applied)[0]
 
 
 def braked_run(max_gap: float, victim: str = "m3", at: float = 1.0,
-               s: scenario.Scenario | None = None
-               ) -> tuple[dict[str, list[float]], dict[str, JointModuleCore]]:
-    """:func:`braked_interval_flags`, and the modules' cores at the end."""
+               s: scenario.Scenario | None = None, *, length: float = 0.3,
+               probation: int = 0, applied: bool = True,
+               ) -> tuple[dict[str, list[float]], dict[str, JointModuleCore], BridgeCore]:
+    """:func:`braked_interval_flags`, the modules' cores and the bridge's. ``length``: of the
+    cut [s]; ``probation``: steps the victim, back, computes commands that do not reach the
+    bridge (it stays on probation, its joint held); ``applied``: the cores get the command
+    applied with each sample, as a module node does (the encoder's effort)."""
     s = s or scen(2.5, events=[])
     core = make_core(s)
     cores = {}
@@ -605,17 +615,24 @@ def braked_run(max_gap: float, victim: str = "m3", at: float = 1.0,
         config = dataclasses.replace(c.config, input=dataclasses.replace(
             c.config.input, max_gap=max_gap))
         cores[name] = JointModuleCore(config, c.trajectory, c.control_period)
+    back = None
     while (step := core.begin_step(now=0.0)) is not None:
         if abs(step.t - at) < 0.5e-3:
             lose(core, victim)
-        if abs(step.t - at - 0.3) < 0.5e-3:
+        if abs(step.t - at - length) < 0.5e-3:
             core.set_live(victim, True, now=0.0)
-        answer(core, step, cores)
+            back = step.k
+        unheard = back is not None and step.k < back + probation
+        for smp in step.samples:
+            tau = cores[smp.name].step(step.t, smp.q, smp.qdot, smp.tau_s,
+                                       smp.applied if applied else None).tau_c
+            if not (unheard and smp.name == victim):
+                core.offer_command(smp.name, step.key, [smp.name], [tau], now=0.0)
         core.finish_step()
     assert core.counters[victim].accepted < core.n_steps - 250      # it really was cut off
     # every flag: the residual detector's and the sensor signatures' (isolation)
     return ({name: sorted(set(c.detector.detections) | {t for t, _ in c.isolation.detections})
-             for name, c in cores.items()}, cores)
+             for name, c in cores.items()}, cores, core)
 
 
 @pytest.mark.parametrize(("victim", "at"), [("m1", 1.0), ("m3", 1.0), ("m3", 0.2),
@@ -651,16 +668,47 @@ def test_a_braked_base_raises_no_fault_in_self_commissioned_neighbours():
     raw.update(duration=21.0, events=[])
     for m in raw["modules"]:
         m["detector"] = {"threshold": "auto"}
-    flags, cores = braked_run(0.1, "m1", at=20.0, s=scenario.from_dict(raw))
+    flags, cores, _ = braked_run(0.1, "m1", at=20.0, s=scenario.from_dict(raw))
     assert all(not c.detector.commissioning for c in cores.values())
     assert cores["m3"].health.k_hat < 0.9 * cores["m1"].health.k_hat    # it did move
     assert all(flags[n] == [] for n in flags), flags
 
 
-def test_a_module_braked_while_cut_off_raises_no_fault_when_it_answers_again():
-    assert braked_interval_flags(max_gap=0.1)["m3"] == []
-    # the same run read as one long control period (the gap rule off) is a false fault
-    assert braked_interval_flags(max_gap=3600.0)["m3"] != []
+@pytest.mark.parametrize("applied", [True, False])
+def test_a_module_braked_while_cut_off_raises_no_fault_when_it_answers_again(applied):
+    """Whether its samples say what was applied (the bridge's encoder effort) or not (the
+    gap in its samples' times is the evidence then)."""
+    assert braked_interval_flags(max_gap=0.1, applied=applied)["m3"] == []
+    if not applied:
+        # the same run read as one long control period (the gap rule off) is a false fault
+        assert braked_interval_flags(max_gap=3600.0, applied=False)["m3"] != []
+    else:     # the samples' applied command alone tells the hand-over
+        assert braked_interval_flags(max_gap=3600.0)["m3"] == []
+
+
+def test_a_module_that_sees_its_joint_held_does_not_wind_up_through_a_long_probation():
+    """The base module cut off at 0.773 s for 0.306 s; back, its first 34 commands do not
+    reach the bridge, which keeps its joint braked meanwhile (probation; seen across network
+    namespaces, test_netns_deployment). Blind to it, its start blend ran on against the
+    braked joint: the first command applied at the release was 141 N m (24 N m when the
+    blend started), and the jolt was flagged by m2 as a torque-sensor fault 5 ms later.
+    Told by each sample that its command was not applied (the encoder's effort 0), it
+    starts the hand-over again at each: no flag, no wound-up command."""
+    s = scen(2.3, events=[])
+    run = dict(victim="m1", at=0.773, length=0.306, s=s, probation=34)
+    released = round((0.773 + 0.306) / s.control_period) + 34 + 1   # first applied step
+
+    def applied_m1(bridge):          # m1's first applied command (0 before: braked)
+        tau = np.asarray(bridge.history["tau_c"])[:, 0]
+        assert tau[released - 1] == 0.0 != tau[released]
+        return abs(tau[released])
+
+    blind, _, bridge = braked_run(0.1, **run, applied=False)
+    assert blind["m2"] != [] and applied_m1(bridge) > 100.0, blind
+    flags, cores, bridge = braked_run(0.1, **run)
+    assert all(flags[n] == [] for n in flags), flags
+    assert not cores["m1"].held and bridge.locked["m1"] is False
+    assert applied_m1(bridge) < 40.0
 
 
 def test_response_times_are_measured_from_the_samples_to_the_accepted_command():

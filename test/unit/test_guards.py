@@ -52,8 +52,9 @@ def test_offline_stack_runs_without_loading_rclpy():
 
 
 def test_module_core_api_takes_only_its_own_measurement():
+    # applied: the command its own drive applied (the encoder's effort), nothing of another
     assert list(inspect.signature(JointModuleCore.step).parameters) == [
-        "self", "t", "q", "qdot", "tau_s"]
+        "self", "t", "q", "qdot", "tau_s", "applied"]
     # nothing in the core module file names another module, the plant or the scenario
     assert not imported_roots(Path(module_mod.__file__)) & {"mrr_sim_bridge"}
 
@@ -69,9 +70,9 @@ def test_each_module_output_is_a_function_of_its_own_input_stream(monkeypatch):
     log: dict[int, list] = {}
     original = JointModuleCore.step
 
-    def recording_step(self, t, q, qdot, tau_s):
-        out = original(self, t, q, qdot, tau_s)
-        log.setdefault(id(self), []).append(((t, q, qdot, tau_s), out))
+    def recording_step(self, t, q, qdot, tau_s, applied=None):
+        out = original(self, t, q, qdot, tau_s, applied)
+        log.setdefault(id(self), []).append(((t, q, qdot, tau_s, applied), out))
         return out
 
     monkeypatch.setattr(JointModuleCore, "step", recording_step)

@@ -106,3 +106,47 @@ def test_statuses_become_diagnostic_messages():
                                                DiagnosticStatus.ERROR]
     assert array.header.stamp.sec == 7
 
+
+
+def held_commands(applied, steps: int = 100):
+    """The joint stands still (braked) from 0.5 s while the reference moves on; each
+    sample says ``applied(last command)`` was applied."""
+    c = core(threshold=0.05)
+    q0 = c.trajectory(0.5)[0]
+    out, last = [], None
+    for k in range(steps):
+        last = c.step(0.5 + k * DT, q0, 0.0, 0.0, None if last is None else applied(last)).tau_c
+        out.append(last)
+    return out, c
+
+
+def test_a_sample_that_says_the_command_was_not_applied_restarts_the_hand_over():
+    free, c = held_commands(lambda tau: tau)            # applied, but the joint does not move
+    assert not c.held and c.fault          # a joint that does not answer its commands: a fault
+    blind, _ = held_commands(lambda tau: None)          # a drive that does not report it
+    assert blind == free
+    held, c = held_commands(lambda tau: 0.0)
+    s = c.status()
+    assert c.held and (s.level, s.values["state"]) == (st.WARN, "held")
+    assert s.message == "joint held: the drive applies none of its commands"
+    # not told, the blend runs on against the standing joint and the command winds up;
+    # told, every command is the first of a hand-over from the joint's state (it moves
+    # only with the reference's feed-forward)
+    assert abs(free[-1] - free[0]) > 50.0 * abs(held[-1] - held[0])
+    assert not c.fault and c.detector.detections == []
+    q = c.trajectory(0.5)[0]                            # where the joint stands
+    c.step(0.6, q, 0.0, 0.0, held[-1])                   # released: applied again
+    assert not c.held and c.status().values["state"] == "ok"
+    c.step(0.601, q, 0.0, 0.0, 0.0)
+    assert c.held
+    c.reject("bad")                                      # a zero command of its own: 0 applied
+    c.step(0.602, q, 0.0, 0.0, 0.0)                      # is no hold
+    assert not c.held
+
+
+def test_a_rebuilt_core_continues_a_hold():
+    _, old = held_commands(lambda tau: 0.0, steps=3)
+    assert old.held
+    new = core()
+    new.continue_status(old)
+    assert new.held
