@@ -18,7 +18,10 @@ them at all):
   integral of the drive velocity by more than ``encoder_jump``: the velocity is differenced
   inside the drive and does not see a count slip. It is caught at the sample it happens, so
   the module's policy (zero command) applies before the controller acts on the wrong
-  position;
+  position. A reading repeated whole while the velocity says the joint moved more than
+  ``encoder_jump`` fails the same test: a frozen encoder at speed is caught at its first
+  sample, not after ``frozen_samples`` (at 200 Hz the controller drove the joint into
+  saturation against the frozen position meanwhile, and the jolt flagged its neighbours);
 * *torque-sensor step*: a one-sample jump :math:`J` of :math:`\tau_s` (against the previous
   increment) of at least 6 standard deviations of that increment's noise, and whose share
   of the torque balance, :math:`\eta J/\gamma`, is at least 6 standard deviations of the
@@ -229,11 +232,16 @@ class FaultIsolator:
         if self._same_enc + 1 >= cfg.frozen_samples:
             return self._found(ENCODER, f"encoder frozen at q = {q:.6g} rad for "
                                f"{self._same_enc + 1} samples while commanded to move")
-        if not enc_same:
-            slip = (q - q0) - 0.5 * (qdot + v0) * dt
-            if abs(slip) > cfg.encoder_jump:
-                return self._found(ENCODER, f"position step {q - q0:.3g} rad against "
-                                   f"{0.5 * (qdot + v0) * dt:.3g} rad from the velocity")
+        # also on a repeated reading: a position that stands still while the velocity says
+        # it moved is the first sample of a frozen encoder, caught before the controller
+        # acts on it (the frozen test above needs frozen_samples, and covers slow motion)
+        moved = 0.5 * (qdot + v0) * dt
+        if abs(q - q0 - moved) > cfg.encoder_jump:
+            if enc_same:
+                return self._found(ENCODER, f"encoder frozen at q = {q:.6g} rad while its "
+                                   f"velocity says it moved {moved:.3g} rad")
+            return self._found(ENCODER, f"position step {q - q0:.3g} rad against "
+                               f"{moved:.3g} rad from the velocity")
         return ""
 
     def _sensor_step(self, dtau: float, d: float, qdot: float) -> str:

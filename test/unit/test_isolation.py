@@ -6,6 +6,7 @@ import pytest
 from mrr_ftc_nodes.core.isolation import CLASSES
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_sim_bridge import runner, scenario
+from mrr_sim_bridge.campaign.matrix import SETUPS, auto_shift, base_raw, with_auto, with_rate
 from mrr_sim_bridge.scenario_files import resolve_config
 
 ONSET = 1.5
@@ -159,6 +160,45 @@ def test_no_signature_is_judged_while_the_detector_is_not_armed():
         return [c for c in found if c]
     assert run(True) == ["encoder"]
     assert run(False) == []
+
+
+def test_a_frozen_encoder_at_speed_is_named_at_its_first_frozen_sample():
+    """Position and velocity repeated while the velocity says the joint moved more than
+    encoder_jump: the first frozen sample names the encoder; at a crawl (less than
+    encoder_jump per period) the frozen test takes frozen_samples."""
+    frozen_samples = runner.build_cores(sec5([], 0.1))[0].config.isolation.frozen_samples
+
+    def first_found(v: float, dt: float) -> int | None:
+        iso = runner.build_cores(sec5([], 0.1))[0].isolation
+        q = 0.0
+        for k in range(20):
+            if k < 10:
+                q += v * dt                      # frozen from sample 10 on
+            if iso.observe(dt, q, v, 1.0 + 0.01 * k, 0.0, v, judge=True):
+                return k
+        return None
+    assert first_found(1.95, 0.005) == 10       # 9.7 mrad per period at 200 Hz
+    assert first_found(1.0, 0.001) == 10        # 1 mrad per period at 1 kHz
+    # 0.2 mrad per period: the frozen test, at the frozen_samples-th identical reading
+    assert first_found(0.2, 0.001) == 10 + frozen_samples - 2
+
+
+@pytest.mark.parametrize("victim", ["m1", "m2"])
+def test_a_frozen_encoder_at_200_hz_does_not_flag_the_other_modules(victim):
+    """Frozen at speed and caught only after frozen_samples, the module's controller drove
+    its joint into saturation against the frozen position meanwhile (5 periods at 200 Hz),
+    and the jolt flagged its neighbours (27 flags in 18 such runs); caught at the first
+    sample, none."""
+    setup = SETUPS["sec5"]                # as the campaign runs it, every module on auto
+    raw = with_rate(base_raw(setup), 200.0, 3.0, setup.gains_for_rate)
+    raw["events"] = [{"t": 2.37, "module": victim, "encoder_stuck": True}]
+    shift = auto_shift(setup)
+    res = runner.run(scenario.from_dict(with_auto(raw, shift)), plots=False)
+    m = res.metrics[victim]
+    onset = 2.37 + shift
+    assert m["detection_classes"] == ["encoder"] and m["detections_s"][0] - onset <= 0.0051
+    others = [n for n in res.scenario.names if n != victim]
+    assert {n: res.metrics[n]["detections_s"] for n in others} == dict.fromkeys(others, [])
 
 
 def test_a_k_hat_above_one_names_the_torque_sensor_once_the_estimate_settled():
