@@ -80,15 +80,9 @@ def test_answers_each_measurement_with_a_command_of_the_same_stamp_and_latches_f
         node = JointModuleNode("m1", context=ctx, parameter_overrides=[
             Parameter("detector.threshold", value=0.05),
             Parameter("detector.arm_delay", value=0.0)])
-        probe = rclpy_node(ctx)
-        ex.add_node(node)
-        ex.add_node(probe)
-        commands, faults = [], []
-        probe.create_subscription(JointState, "/mrr/m1/command", commands.append,
-                                  protocol.COMMAND_QOS)
+        probe, commands, enc, tor = sample_probe(ctx, ex, node)
+        faults = []
         probe.create_subscription(Bool, "/mrr/m1/fault", faults.append, protocol.LATCHED_QOS)
-        enc = probe.create_publisher(JointState, "/mrr/m1/encoder", protocol.STREAM_QOS)
-        tor = probe.create_publisher(WrenchStamped, "/mrr/m1/torque", protocol.STREAM_QOS)
         try:
             assert spin_until(ex, lambda: enc.get_subscription_count() == 1
                               and tor.get_subscription_count() == 1 and faults)
@@ -122,16 +116,10 @@ def test_an_encoder_saying_the_command_was_not_applied_makes_a_held_joint():
     with ros_context() as (ctx, ex):
         node = JointModuleNode("m1", context=ctx, parameter_overrides=[
             Parameter("detector.threshold", value=0.05)])
-        probe = rclpy_node(ctx)
-        ex.add_node(node)
-        ex.add_node(probe)
-        commands, statuses = [], []
-        probe.create_subscription(JointState, "/mrr/m1/command", commands.append,
-                                  protocol.COMMAND_QOS)
+        probe, commands, enc, tor = sample_probe(ctx, ex, node)
+        statuses = []
         probe.create_subscription(DiagnosticArray, "/diagnostics",
                                   lambda m: statuses.extend(m.status), 10)
-        enc = probe.create_publisher(JointState, "/mrr/m1/encoder", protocol.STREAM_QOS)
-        tor = probe.create_publisher(WrenchStamped, "/mrr/m1/torque", protocol.STREAM_QOS)
 
         def sample(k, applied):
             t = 0.5 + 0.001 * k
@@ -226,6 +214,20 @@ def rclpy_node(ctx):
     return Node("probe", context=ctx)
 
 
+def sample_probe(ctx, ex, node):
+    """A probe node next to module m1's ``node``, both on ``ex``: the commands it receives
+    (a list) and publishers of m1's encoder and torque."""
+    probe = rclpy_node(ctx)
+    ex.add_node(node)
+    ex.add_node(probe)
+    commands = []
+    probe.create_subscription(JointState, "/mrr/m1/command", commands.append,
+                              protocol.COMMAND_QOS)
+    enc = probe.create_publisher(JointState, "/mrr/m1/encoder", protocol.STREAM_QOS)
+    tor = probe.create_publisher(WrenchStamped, "/mrr/m1/torque", protocol.STREAM_QOS)
+    return probe, commands, enc, tor
+
+
 def test_steps_missed_after_a_silence_past_the_lease_are_a_hand_over():
     """The bridge brakes a module it noticed lost (liveliness lease): samples that come back
     after a wall-clock silence of about the lease with more than HELD_MIN_PERIODS steps missed
@@ -235,14 +237,7 @@ def test_steps_missed_after_a_silence_past_the_lease_are_a_hand_over():
     another module) or with one (message loss), or missed steps without a silence, do not."""
     with ros_context() as (ctx, ex):
         node = JointModuleNode("m1", context=ctx)
-        probe = rclpy_node(ctx)
-        ex.add_node(node)
-        ex.add_node(probe)
-        commands = []
-        probe.create_subscription(JointState, "/mrr/m1/command", commands.append,
-                                  protocol.COMMAND_QOS)
-        enc = probe.create_publisher(JointState, "/mrr/m1/encoder", protocol.STREAM_QOS)
-        tor = probe.create_publisher(WrenchStamped, "/mrr/m1/torque", protocol.STREAM_QOS)
+        probe, commands, enc, tor = sample_probe(ctx, ex, node)
 
         def sample(t):
             tor.publish(protocol.torque_msg("m1", t, 0.0))
