@@ -6,6 +6,7 @@ from mrr_ftc_nodes.core.params import LAM_DT_MARGINAL, ControllerConfig
 from mrr_sim_bridge.campaign import chains
 from mrr_sim_bridge.campaign.jobs import AUTO, ENVELOPE, NORMALISED, SHORT_LABEL
 from mrr_sim_bridge.campaign.matrix import DETECTORS, FULL, QUICK, SETUPS, TITLES, Matrix
+from mrr_sim_bridge.campaign.statistics import STRONG
 
 OURS_AUTO = "ours, self-commissioned (threshold: auto)"
 OURS_ENVELOPE = "ours, calibrated envelope (mrr calibrate)"
@@ -148,6 +149,33 @@ def gains_note(matrix: Matrix) -> str:
     return note + "."
 
 
+def severity_table(summary: list[dict], matrix: Matrix) -> list[str]:
+    """Detection rate and median latency by severity, from onset and from observability."""
+    lines = ["", "## Detection rate and median latency by severity (our controller)", "",
+             "Each cell: detected, median latency from onset, and for K_τ ≤ "
+             f"{STRONG:g} in brackets from observability (the first moment (1 − K_τ)|τ_c| "
+             "reaches 20 % of the module's pre-fault peak |τ_c|; a fault that lands where "
+             "the command is near zero waits for it).", "",
+             "| set-up | rate | detector | " + " | ".join(
+                 f"K_τ={s:g}" for s in matrix.severities) + " |",
+             "|---|---|---|" + "---|" * len(matrix.severities)]
+    for r in summary:
+        if r["controller"] not in ("ours", *NORMALISED) or (r["controller"] in NORMALISED
+                                                             and r["detector"] != "ours"):
+            continue
+        cells = []
+        for sev in matrix.severities:
+            b = r["by_severity"].get(float(sev))
+            obs = b and b.get("obs_median_ms")
+            cells.append("–" if b is None else
+                         f"{b['rate']:.0%}, {_f(b['median_ms'], '{:.0f}')} ms"
+                         + ("" if obs is None else f" ({obs:.0f})"))
+        detector = SHORT_LABEL.get(r["controller"], r["detector"])
+        lines.append(f"| {r['setup']} | {r['rate']:g} | {detector} | "
+                     + " | ".join(cells) + " |")
+    return lines
+
+
 def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall: float,
                 sim_time: float, cpu: float, n_jobs: int, workers: int, plots: list[str],
                 sources: dict | None = None, envelopes: dict | None = None) -> str:
@@ -189,22 +217,7 @@ def report_text(summary, runs, thresholds, matrix: Matrix, *, quick: bool, wall:
     lines += [f"- {x}" for x in loses] or ["- nowhere in this matrix"]
     lines += ["", "## Where ours is ahead", ""]
     lines += [f"- {x}" for x in wins] or ["- nowhere in this matrix"]
-    lines += ["", "## Detection rate and median latency by severity (our controller)", "",
-              "| set-up | rate | detector | " + " | ".join(
-                  f"K_τ={s:g}" for s in matrix.severities) + " |",
-              "|---|---|---|" + "---|" * len(matrix.severities)]
-    for r in summary:
-        if r["controller"] not in ("ours", *NORMALISED) or (r["controller"] in NORMALISED
-                                                             and r["detector"] != "ours"):
-            continue
-        cells = []
-        for sev in matrix.severities:
-            b = r["by_severity"].get(float(sev))
-            cells.append("–" if b is None else
-                         f"{b['rate']:.0%}, {_f(b['median_ms'], '{:.0f}')} ms")
-        detector = SHORT_LABEL.get(r["controller"], r["detector"])
-        lines.append(f"| {r['setup']} | {r['rate']:g} | {detector} | "
-                     + " | ".join(cells) + " |")
+    lines += severity_table(summary, matrix)
     lines += ["", "## False alarms by fault-free condition (every controller × detector)", "",
               "Alarm episodes; `before onset` = the fault-free part of the faulted runs.", "",
               "| set-up | rate | controller | detector | before onset | "

@@ -45,7 +45,12 @@ def summarise(runs: list[dict], matrix: Matrix) -> list[dict]:
                 sl = [r["detectors"][d]["latency_s"] for r in faults
                       if r["case"]["severity"] == sev]
                 sh = [v for v in sl if v is not None]
-                by_sev[sev] = {"rate": len(sh) / len(sl), "median_ms": _ms(_median(sh))}
+                # from observability only where the issue defines it: for a mild fault
+                # (1 - K_tau)|tau_c| reaches 20 % of the peak only with |tau_c| near that peak
+                so = [r["detectors"][d].get("obs_latency_s") for r in faults
+                      if r["case"]["severity"] == sev and sev <= STRONG]
+                by_sev[sev] = {"rate": len(sh) / len(sl), "median_ms": _ms(_median(sh)),
+                               "obs_median_ms": _ms(_median(so))}
             rows.append({
                 "setup": s, "rate": rate, "controller": ctrl, "detector": d,
                 "faults": len(faults), "detected": len(hits),
