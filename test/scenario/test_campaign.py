@@ -19,8 +19,8 @@ SMALL = campaign.Matrix(
     severities=(0.5, 0.3),
     cases=(campaign.FaultCase("sec5", "m1", 0.5, 7.0),     # the paper's two faults
            campaign.FaultCase("sec5", "m3", 0.3, 15.0)),
-    after_onset=2.0, fault_free=("payload", "offset_drift"), fault_free_repeats=1,
-    fault_free_duration=10.0, calibration_duration=10.0, calibration_seeds=1,
+    after_onset=1.0, fault_free=("payload", "offset_drift"), fault_free_repeats=1,
+    fault_free_duration=6.0, calibration_duration=8.0, calibration_seeds=1,
     calibration_payloads=1, sensor_kinds=("torque_sensor_stuck", "encoder_offset"),
     sensor_repeats={"sec5": 1}, onset_range=(2.0, 4.0))
 
