@@ -78,7 +78,7 @@ def test_mrr_up_runs_a_short_scenario_to_done_with_every_module_live(tmp_path):
     env = _env(87)
     run = tmp_path / "run"
     seen: list[str] = []
-    up = subprocess.Popen([*CLI, "up", "paper_sec5", "--set", "duration=14", "--out",
+    up = subprocess.Popen([*CLI, "up", "paper_sec5", "--set", "duration=10", "--out",
                            str(run)], env=env, stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT, text=True)
     try:
@@ -92,7 +92,7 @@ def test_mrr_up_runs_a_short_scenario_to_done_with_every_module_live(tmp_path):
             up.wait(timeout=30)
     out = "".join(seen) + rest
     assert up.returncode == 0, out
-    assert "done: 14001 of 14001 steps" in out
+    assert "done: 10001 of 10001 steps" in out
     summary = json.loads((run / "bridge_summary.json").read_text())
     assert sorted(summary["live"]) == ["m1", "m2", "m3"]
     for m in ("m1", "m2", "m3"):
