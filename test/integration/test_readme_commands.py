@@ -4,8 +4,8 @@ The names in the lines are resolved through AMENT_PREFIX_PATH (as the README say
 here points at a copy of the installed share/mrr_ftc/ whose `paper_sec5` lasts 3 s, so the
 runs are short. The module and bridge lines run in the background (the module line once per
 module of the scenario, as its row says) and are stopped at the end; the other lines run
-one by one once that bridge has finished its 3 s (it stays up, so every graph command has
-the nodes to look at). The working directory is a temporary folder with `config/params/`,
+two at a time once that bridge has finished its 3 s (it stays up, so every graph command
+has the nodes to look at). The working directory is a temporary folder with `config/params/`,
 where the `--out` paths of the lines go.
 """
 import os
@@ -15,6 +15,7 @@ import shutil
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -104,9 +105,11 @@ def test_readme_commands_run_as_written(tmp_path):
             assert time.monotonic() < deadline, (tmp_path / "bridge.log").read_text()
             assert all(p.poll() is None for p in background), "a background line ended"
             time.sleep(0.2)      # polling a log file another process writes: no event
-        for command in commands:
-            if not command.startswith((*BACKGROUND, "mrr up ")):
-                run(command)
+        # two at a time: each line is a separate process against the same running graph
+        # (its own output file where it writes one), and the suite's time is bounded
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            list(pool.map(run, [c for c in commands
+                                if not c.startswith((*BACKGROUND, "mrr up "))]))
         assert all(p.poll() is None for p in background), "a background line ended"
     finally:
         stop_processes(background, timeout=10.0)
