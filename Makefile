@@ -31,11 +31,12 @@ $(STAMP): $(BIN)/python $(SOURCES)
 demo: $(STAMP)
 	$(BIN)/mrr demo
 
-# The ROS-free unit and offline scenario tests on both cores; the integration tests (node
-# processes under timing bounds: leases, lockstep rates) one at a time, on a quiet machine.
+# The ROS-free unit and offline scenario tests on both cores, each file on one worker (a
+# module fixture, such as the campaign's, runs once); the integration tests (node processes
+# under timing bounds: leases, lockstep rates) one at a time, on a quiet machine.
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q -n 2 --durations=10 test/unit test/scenario
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --durations=10 test/unit test/scenario
 	$(BIN)/python -m pytest -q --durations=20 test/integration
 
 bench: $(STAMP)
