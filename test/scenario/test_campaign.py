@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import pytest
 
@@ -74,6 +75,9 @@ def test_writes_report_runs_thresholds_and_plots(result):
         cell = cell[:cell.index("Correct class")]
         assert "| actuator (actuator) | 2 | 2 | 0 | 0 | 0 | 0 |" in cell, label
     assert report.count("Correct class: 8/8 (100 %)") == 3
+    # by severity: from onset, and (both severities <= 0.6) from observability in brackets
+    assert re.search(r"\| sec5 \| 1000 \| ours \(auto\) \| 100%, \d+ ms \(\d+\) \| "
+                     r"100%, \d+ ms \(\d+\) \|", report), report
 
 
 def test_ours_detects_both_section_v_faults(result):
