@@ -75,7 +75,12 @@ No signature is judged while the module's detector is not armed (its start and e
 hand-over, ``detector.arm_delay``): the same window the residual test waits.
 
 **The onset of a residual detection** (:meth:`FaultIsolator.classify`, at the rising edge of
-the detector of :mod:`~mrr_ftc_nodes.core.detector`). Write the motor equation (6), (8) with
+the detector of :mod:`~mrr_ftc_nodes.core.detector`). A detection at a sample whose encoder
+reading repeats the last one whole while the joint is commanded to move is named ``encoder``:
+it is the frozen test's first sample (at a slow joint, below ``encoder_jump`` per period, that
+test needs ``frozen_samples`` and the residual can rise first), and the torque balance below,
+whose acceleration comes from that encoder, is no evidence then. Otherwise write the motor
+equation (6), (8) with
 the nominal model as the torque-balance mismatch
 
 .. math::
@@ -368,6 +373,16 @@ class FaultIsolator:
         the module docstring); sets :attr:`evidence`."""
         if self.sensor_fault:
             return self.sensor_fault
+        if self._same_enc:
+            # this sample repeated the last one whole (position and drive velocity) while
+            # the joint is commanded to move: the residual rose because the observer's input
+            # stopped, and d (its acceleration from that encoder) says nothing about the
+            # torque sensor. The frozen test itself waits for frozen_samples; at a slow
+            # joint (no encoder_jump to catch) the residual can fire first, and a stiction
+            # transient in the window then read as a torque-sensor step.
+            self.evidence = (f"encoder reading repeated whole ({self._same_enc + 1} samples) "
+                             "while commanded to move, at the detection")
+            return ENCODER
         hist = list(self._hist)
         if len(hist) < 4:
             self.evidence = "too little history before the detection"

@@ -201,6 +201,23 @@ def test_a_frozen_encoder_at_200_hz_does_not_flag_the_other_modules(victim):
     assert {n: res.metrics[n]["detections_s"] for n in others} == dict.fromkeys(others, [])
 
 
+def test_an_encoder_frozen_just_after_a_reversal_is_named_at_the_residual_detection():
+    """m1 freezes at 4.206 s, about 15 ms after its velocity reversed (0.026 rad/s: 0.13 mrad a
+    period, below encoder_jump), so the frozen test needs frozen_samples; the residual rose
+    at the first frozen sample, and the stiction transient in the window read as a
+    torque-sensor step (named torque_sensor, both neighbours flagged 33 and 48 ms later, as
+    in the full campaign at 200 Hz). A detection at a repeated reading names the encoder."""
+    setup = SETUPS["sec5"]
+    raw = with_rate(base_raw(setup), 200.0, 5.2, setup.gains_for_rate)
+    raw["events"] = [{"t": 4.206, "module": "m1", "encoder_stuck": True}]
+    shift = auto_shift(setup)
+    res = runner.run(scenario.from_dict(with_auto(raw, shift)), plots=False)
+    m = res.metrics["m1"]
+    assert m["detection_classes"] == ["encoder"]
+    assert m["detections_s"][0] - (4.206 + shift) <= 0.0051
+    assert res.metrics["m2"]["detections_s"] == res.metrics["m3"]["detections_s"] == []
+
+
 def test_a_k_hat_above_one_names_the_torque_sensor_once_the_estimate_settled():
     """An actuator delivers at most its command (K_tau <= 1): an estimate above k_above
     (1.1) is a sensor reading low. Not before K_SETTLE_S of armed time (the estimate's start
