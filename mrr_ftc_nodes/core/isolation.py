@@ -80,8 +80,7 @@ reading repeats the last one whole while the joint is commanded to move is named
 it is the frozen test's first sample (at a slow joint, below ``encoder_jump`` per period, that
 test needs ``frozen_samples`` and the residual can rise first), and the torque balance below,
 whose acceleration comes from that encoder, is no evidence then. Otherwise write the motor
-equation (6), (8) with
-the nominal model as the torque-balance mismatch
+equation (6), (8) with the nominal model as the torque-balance mismatch
 
 .. math::
 
