@@ -373,12 +373,7 @@ class FaultIsolator:
         if self.sensor_fault:
             return self.sensor_fault
         if self._same_enc:
-            # this sample repeated the last one whole (position and drive velocity) while
-            # the joint is commanded to move: the residual rose because the observer's input
-            # stopped, and d (its acceleration from that encoder) says nothing about the
-            # torque sensor. The frozen test itself waits for frozen_samples; at a slow
-            # joint (no encoder_jump to catch) the residual can fire first, and a stiction
-            # transient in the window then read as a torque-sensor step.
+            # the frozen test's first sample: d, from this encoder, is no evidence (docstring)
             self.evidence = (f"encoder reading repeated whole ({self._same_enc + 1} samples) "
                              "while commanded to move, at the detection")
             return ENCODER

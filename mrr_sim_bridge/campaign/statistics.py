@@ -42,13 +42,12 @@ def summarise(runs: list[dict], matrix: Matrix) -> list[dict]:
                        for k in ("fault", *matrix.fault_free)}
             by_sev = {}
             for sev in sorted({r["case"]["severity"] for r in faults}):
-                sl = [r["detectors"][d]["latency_s"] for r in faults
-                      if r["case"]["severity"] == sev]
+                views = [r["detectors"][d] for r in faults if r["case"]["severity"] == sev]
+                sl = [v["latency_s"] for v in views]
                 sh = [v for v in sl if v is not None]
                 # from observability only where the issue defines it: for a mild fault
                 # (1 - K_tau)|tau_c| reaches 20 % of the peak only with |tau_c| near that peak
-                so = [r["detectors"][d].get("obs_latency_s") for r in faults
-                      if r["case"]["severity"] == sev and sev <= STRONG]
+                so = [v.get("obs_latency_s") for v in views] if sev <= STRONG else []
                 by_sev[sev] = {"rate": len(sh) / len(sl), "median_ms": _ms(_median(sh)),
                                "obs_median_ms": _ms(_median(so))}
             rows.append({
