@@ -27,8 +27,16 @@ accumulates):
 It is needed because, when the link load is nearly proportional to the joint acceleration
 (outer joints), :math:`K_\tau` and :math:`M` can trade against each other along one
 direction that the data do not see; the prior on :math:`M` (known from the data sheet) pins
-that direction. Updates are skipped right after a velocity reversal (friction is then not
-the sign function) and while the command is too small to carry information.
+that direction. Updates are skipped while the command is too small to carry information, and
+wherever friction is not the model's sign function: right after a velocity reversal, and
+while the joint sticks (:math:`|\dot q|` below ``stick_speed``) and for 4 filter time
+constants after it, since the filters still hold the stuck samples. The stick guard matters
+when a joint stops before it reverses: the measured velocity can stay a hair above zero
+(so the sign, and the reversal guard, still say "moving forward") while the controller
+swings its command through zero against the stuck joint's reactive friction. A handful of
+such samples, where the command and the friction term are nearly collinear everywhere else,
+pulled a Section VI module's estimate to nearly zero after a K_tau = 0.2 fault, its friction
+terms to negative values (README, Limits).
 
 When the module's own detector raises its flag, :meth:`restart` drops the pre-fault data:
 least squares over data from two regimes (K_tau = 1 and K_tau = 0.3) is not a compromise but
@@ -110,6 +118,9 @@ class EffectivenessEstimator:
         es = math.exp(-self.stribeck * qdot * qdot) * s
         load = (n.sensor_gain * tau_s + n.sensor_offset) / n.gear_ratio      # eq. (8)
         raw = (tau_c_applied, qdot, float(s), es, load)
+        cfg = self.config
+        if abs(qdot) < cfg.stick_speed:
+            self._holdoff = self._holdoff_samples
         f = self._filt
         if f is None:
             self._filt = list(raw)
@@ -121,7 +132,6 @@ class EffectivenessEstimator:
         qddot_f = (f[1] - self._prev_qdot_f) / dt
         self._prev_qdot_f = f[1]
         self._count += 1
-        cfg = self.config
         if self._holdoff > 0:
             self._holdoff -= 1
             return self.k_hat

@@ -1,4 +1,8 @@
-"""K_tau estimator: converges on a closed loop, follows a fault after restart, stays bounded."""
+"""K_tau estimator: converges on a closed loop, follows a fault after restart, stays bounded,
+ignores a stuck joint."""
+import dataclasses
+import math
+
 from mrr_ftc_nodes.core.controller import AdaptiveController
 from mrr_ftc_nodes.core.health import EffectivenessEstimator
 from mrr_ftc_nodes.core.params import ControllerConfig, HealthConfig, NominalModel
@@ -50,3 +54,50 @@ def test_pure_inertia_load_leaves_k_tau_to_the_prior():
 def test_estimate_stays_in_its_physical_range():
     history = closed_loop(12.0, fault_at=4.0, k_after=0.1, restart_on_fault=False)
     assert all(0.0 <= k_hat <= 1.5 for _, k_hat, _ in history)
+
+
+def stop_then_reverse(stick_speed):
+    """Exact motor-equation data (K_tau = 0.4) of a joint that slows to a stop, sticks for
+    0.1 s while the controller swings its command through zero (its measured velocity a hair
+    above zero, so the sign still says "forward"), then moves backward. Returns the estimate
+    before the stop and its extremes over the stop and the second after it."""
+    nominal = NominalModel()
+    config = dataclasses.replace(HealthConfig(), stick_speed=stick_speed)
+    est = EffectivenessEstimator(config, nominal, nominal.stribeck, DT)
+    inertia = nominal.rotor_inertia * nominal.gear_ratio
+    k_tau, stop, go = 0.4, 3.0, 3.1
+
+    def command(qdot, qddot, load):       # the tau_c that satisfies eq. (6) exactly
+        s = math.copysign(1.0, qdot)
+        stribeck = math.exp(-nominal.stribeck * qdot * qdot)
+        friction = nominal.viscous * qdot + (nominal.coulomb + nominal.static * stribeck) * s
+        return (inertia * qddot + friction + load) / k_tau
+
+    before, after, tau_c_at_stop = [], [], 0.0
+    for k in range(int(4.0 / DT)):
+        t = k * DT
+        load = 2.0 + 0.5 * math.sin(3.0 * t)    # eta tau_s / gamma, eta = 1, mu = 0
+        if stop <= t < go:
+            qdot = 1e-5
+            tau_c = tau_c_at_stop * (1.0 - 2.0 * (t - stop) / (go - stop))
+        else:
+            w, t0 = (1.0, stop) if t < stop else (-1.0, go)
+            qdot = w * 0.6 * (1.0 - math.cos(5.0 * (t - t0))) + 1e-5
+            tau_c = command(qdot, w * 3.0 * math.sin(5.0 * (t - t0)), load)
+            tau_c_at_stop = tau_c if t < stop else tau_c_at_stop
+        k_hat = est.update(DT, qdot, load * nominal.gear_ratio, tau_c)
+        (before if t < stop else after).append(k_hat)
+    return before[-1], min(after), max(after)
+
+
+def test_a_stuck_joint_does_not_move_the_estimate():
+    k_before, low, high = stop_then_reverse(stick_speed=HealthConfig().stick_speed)
+    assert abs(k_before - 0.4) < 0.01
+    assert k_before - 0.01 < low and high < k_before + 0.01
+
+
+def test_without_the_stick_guard_a_stop_pulls_the_estimate_down():
+    """Why the guard exists: the stuck samples alone drag the estimate far from 0.4."""
+    k_before, low, _ = stop_then_reverse(stick_speed=0.0)
+    assert abs(k_before - 0.4) < 0.01
+    assert low < 0.2
