@@ -29,7 +29,7 @@ It is needed because, when the link load is nearly proportional to the joint acc
 direction that the data do not see; the prior on :math:`M` (known from the data sheet) pins
 that direction. Updates are skipped while the command is too small to carry information, and
 wherever friction is not the model's sign function: right after a velocity reversal, and
-while the joint sticks (:math:`|\dot q|` below ``stick_speed``) and for 4 filter time
+while the joint sticks (:math:`|\dot q|` below ``stick_speed``) and for 2 filter time
 constants after it, since the filters still hold the stuck samples. The stick guard matters
 when a joint stops before it reverses: the measured velocity can stay a hair above zero
 (so the sign, and the reversal guard, still say "moving forward") while the controller
@@ -55,6 +55,12 @@ import numpy as np
 
 from mrr_ftc_nodes.core.params import HealthConfig, NominalModel
 
+# Hold-off after the joint leaves the stick band, in filter time constants: the stuck samples'
+# share of the filtered signals is then e^-2. With 4 (as after a restart) a Section V tip
+# module's estimate drifted back toward its prior after a mild fault and its K_tau channel
+# flagged the fault much later (README, Limits).
+STICK_HOLD_TIME_CONSTANTS = 2.0
+
 
 class EffectivenessEstimator:
     """Filtered-regressor, prior-regularised least squares estimate of K_tau."""
@@ -79,6 +85,8 @@ class EffectivenessEstimator:
         self._count = 0
         self._holdoff_samples = round(4.0 / (2.0 * math.pi * config.filter_hz * control_period))
         self._holdoff = self._holdoff_samples     # the filters start from one raw sample
+        self._stick_holdoff = round(STICK_HOLD_TIME_CONSTANTS
+                                    / (2.0 * math.pi * config.filter_hz * control_period))
 
     def restart(self) -> None:
         """Forget the data of before a detected change (a fault) and wait until the
@@ -120,7 +128,7 @@ class EffectivenessEstimator:
         raw = (tau_c_applied, qdot, float(s), es, load)
         cfg = self.config
         if abs(qdot) < cfg.stick_speed:
-            self._holdoff = self._holdoff_samples
+            self._holdoff = max(self._holdoff, self._stick_holdoff)
         f = self._filt
         if f is None:
             self._filt = list(raw)

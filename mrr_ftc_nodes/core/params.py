@@ -229,7 +229,7 @@ class HealthConfig:
     min_excitation: float = setting(
         0.5, "skip updates while the filtered command magnitude is below this [N m]", ge=0.0)
     stick_speed: float = setting(
-        0.01, "skip updates while |qdot| is below this and for 4 filter time constants after "
+        0.01, "skip updates while |qdot| is below this and for 2 filter time constants after "
         "it: a stuck joint's friction is reactive (any value up to breakaway), not the "
         "model's sign function, even when qdot keeps its sign [rad/s]", ge=0.0)
 
