@@ -83,10 +83,10 @@ class EffectivenessEstimator:
         self._filt: list[float] | None = None     # [tau_c, qdot, sign, exp*sign, load]
         self._prev_qdot_f = 0.0
         self._count = 0
-        self._holdoff_samples = round(4.0 / (2.0 * math.pi * config.filter_hz * control_period))
+        time_constant = 1.0 / (2.0 * math.pi * config.filter_hz * control_period)  # samples
+        self._holdoff_samples = round(4.0 * time_constant)
         self._holdoff = self._holdoff_samples     # the filters start from one raw sample
-        self._stick_holdoff = round(STICK_HOLD_TIME_CONSTANTS
-                                    / (2.0 * math.pi * config.filter_hz * control_period))
+        self._stick_holdoff = round(STICK_HOLD_TIME_CONSTANTS * time_constant)
 
     def restart(self) -> None:
         """Forget the data of before a detected change (a fault) and wait until the
