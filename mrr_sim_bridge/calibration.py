@@ -26,9 +26,13 @@ thresholds). The residual envelope is capped at that single threshold
 (``threshold_ceiling``): where the stick line rises above it (the stick margin 3 over the
 largest stuck residual against 1.6 over the largest of all), the envelope test then flags
 whatever the paper's test flags, and below it the envelope's lower level holds.
-Choices: the stick lines are kept rising or flat (the parameters are >= 0;
-self-commissioning may learn a falling tracking line toward a stick level it saw,
-calibration keeps the moving level there); the K_tau channel stays off. A threshold from
+Choices: the stick lines are written as fitted, as self-commissioning learns them: a line
+falls where the channel reads smaller while stuck than while moving (the tracking error of
+Section VI's module, whose joint held by stiction follows its slow reference closely), down
+to at most ``c0 / stick_margin`` at z = 1 (:meth:`ChannelFit.envelope`). Kept flat instead,
+as before, it held the tracking channel at its moving level through a stick, where a fault
+shows first (Section VI faults at a stick found 40-50 ms later than self-commissioning found
+them). The K_tau channel stays off. A threshold from
 these runs flagged a healthy Section V module whose base neighbour the bridge had braked
 (test_bridge_core.py), because the estimate absorbs the coupling, which no variant
 changes that way; and one taken below the lowest estimate of these runs (the rule
@@ -142,17 +146,18 @@ def envelope_settings(fit: ModuleFit, det, ceiling: float) -> dict[str, float]:
     trk = fit.tracking.envelope(det.commissioning_tracking_margin,
                                 det.commissioning_stick_margin)
     return {"threshold": round_up(min(res.c0, ceiling)),
-            "stick_threshold": round_up(max(0.0, res.c1)),
+            "stick_threshold": round_up(res.c1),
             "threshold_ceiling": ceiling,
             "tracking_threshold": round_up(trk.c0),
-            "tracking_stick_threshold": round_up(max(0.0, trk.c1))}
+            "tracking_stick_threshold": round_up(trk.c1)}
 
 
 def round_up(x: float, digits: int = 6) -> float:
-    """``x`` rounded up to ``digits`` significant digits (a threshold must not shrink)."""
-    if x <= 0.0:
+    """``x`` rounded toward +inf to ``digits`` significant digits (a threshold, or a stick
+    slope, which may be negative, must not shrink)."""
+    if x == 0.0 or not math.isfinite(x):
         return x
-    scale = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
+    scale = 10.0 ** (math.floor(math.log10(abs(x))) - digits + 1)
     return float(f"{math.ceil(x / scale) * scale:.{digits}g}")
 
 

@@ -18,7 +18,7 @@
       torque_limit: 5.0
     observer: {k1: 30.0, k2: 20.0, rho_f: 0.1, epsilon0: 0.1}
     detector: {threshold: 0.0148862, stick_threshold: 0.192549, threshold_ceiling: 0.105498,
-      tracking_threshold: 0.00060828}
+      tracking_threshold: 0.00060828, tracking_stick_threshold: -0.000405519}
     health:
       prior_std: [1.0, 0.25, 0.002, 0.1, 0.1, 0.1]
       equation_noise: 0.05

@@ -26,4 +26,4 @@ envelopes:
     stick_threshold: 0.192549
     threshold_ceiling: 0.105498
     tracking_threshold: 0.00060828
-    tracking_stick_threshold: 0.0
+    tracking_stick_threshold: -0.000405519

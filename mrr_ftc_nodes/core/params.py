@@ -13,8 +13,9 @@ definition
 * :func:`build_module_config` turns a nested mapping (scenario block, or parameters) into a
   validated :class:`ModuleConfig`, raising :class:`ConfigError` naming the field and range.
 
-Rules over several settings: ``theta_min <= theta_max`` (:meth:`ControllerConfig.cross_check`)
-and, with the control rate, :func:`check_rates` (the discrete loops' stability limits).
+Rules over several settings: ``theta_min <= theta_max`` (:meth:`ControllerConfig.cross_check`),
+a stick line that stays above zero (:meth:`DetectorConfig.cross_check`) and, with the control
+rate, :func:`check_rates` (the discrete loops' stability limits).
 
 Defaults are the paper's Section V values (eq. 44 and the text after Table I) where the paper
 gives one; the numerical choices that the paper leaves open (adaptation rates, projection
@@ -138,8 +139,9 @@ class DetectorConfig:
         "threshold is raised near stick (|qdot| small) by stick_threshold and a tracking-error "
         "channel is tested alike (core/detector.py)", choices=("envelope", "threshold"))
     stick_threshold: float = setting(
-        0.0, "envelope: added to the residual threshold times the stick indicator z in [0, 1] "
-        "(ignored with threshold 'auto', which learns it) [rad/s]", ge=0.0)
+        0.0, "envelope: added to the residual threshold times the stick indicator z in [0, 1]; "
+        "negative lowers it while stuck, threshold + stick_threshold must stay > 0 (ignored "
+        "with threshold 'auto', which learns it) [rad/s]")
     threshold_ceiling: float = setting(
         0.0, "envelope: the residual threshold (threshold + stick_threshold z) never exceeds "
         "this; 0 = no ceiling. mrr calibrate writes the calibrated single threshold here "
@@ -148,8 +150,9 @@ class DetectorConfig:
         0.0, "envelope: |q - q_d| above this (plus tracking_stick_threshold z) is a fault; "
         "0 = channel off (ignored with threshold 'auto', which learns it) [rad]", ge=0.0)
     tracking_stick_threshold: float = setting(
-        0.0, "envelope: added to tracking_threshold times z (ignored with 'auto') [rad]",
-        ge=0.0)
+        0.0, "envelope: added to tracking_threshold times z; negative lowers it while stuck "
+        "(a joint held by stiction follows its reference closely), tracking_threshold + "
+        "tracking_stick_threshold must stay > 0 (ignored with 'auto') [rad]")
     k_threshold: float = setting(
         0.0, "envelope: the K_tau estimate (core/health.py) below this is a fault; 0 = channel "
         "off (ignored with threshold 'auto', which learns it) [-]", ge=0.0, lt=1.0)
@@ -200,6 +203,20 @@ class DetectorConfig:
     @property
     def auto(self) -> bool:
         return self.threshold == "auto"
+
+    def cross_check(self, path: str) -> None:
+        # a falling stick line (what mrr calibrate and commissioning fit where the channel
+        # reads smaller while stuck) must not reach zero: the test would flag every stick
+        if not self.auto and self.threshold + self.stick_threshold <= 0.0:
+            raise ConfigError(f"{path}.stick_threshold: threshold + stick_threshold must be "
+                              f"> 0 (threshold {self.threshold:g}), got "
+                              f"{self.stick_threshold:g}")
+        if (self.tracking_threshold > 0.0
+                and self.tracking_threshold + self.tracking_stick_threshold <= 0.0):
+            raise ConfigError(f"{path}.tracking_stick_threshold: tracking_threshold + "
+                              f"tracking_stick_threshold must be > 0 (tracking_threshold "
+                              f"{self.tracking_threshold:g}), got "
+                              f"{self.tracking_stick_threshold:g}")
 
 
 @dataclass(frozen=True)

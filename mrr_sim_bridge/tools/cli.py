@@ -104,6 +104,11 @@ def cmd_scenario(args) -> int:
     return 0
 
 
+def _signed(x: float) -> str:
+    """``x`` as the second term of a sum: ``+ 0.1`` or ``- 0.1``."""
+    return f"{'-' if x < 0 else '+'} {abs(x):.6g}"
+
+
 def cmd_calibrate(args) -> int:
     raw = load_scenario_raw(args.file, args.set)
     margin = calibration.DEFAULT_MARGIN if args.margin is None else args.margin
@@ -116,10 +121,10 @@ def cmd_calibrate(args) -> int:
         env = record["envelopes"][name]
         print(f"{name}: threshold {thr:.6g} rad/s (max fault-free |e| {worst[1]:.6g} in "
               f"variant {worst[0]}; method: threshold)\n"
-              f"    envelope (method: envelope, the default): |e| > min({env['threshold']:.6g} + "
-              f"{env['stick_threshold']:.6g} z, {env['threshold_ceiling']:.6g}) rad/s or "
-              f"|q - q_d| > {env['tracking_threshold']:.6g} + "
-              f"{env['tracking_stick_threshold']:.6g} z rad")
+              f"    envelope (method: envelope, the default): |e| > min({env['threshold']:.6g} "
+              f"{_signed(env['stick_threshold'])} z, {env['threshold_ceiling']:.6g}) rad/s or "
+              f"|q - q_d| > {env['tracking_threshold']:.6g} "
+              f"{_signed(env['tracking_stick_threshold'])} z rad")
     print(f"wrote {args.out} (a module takes the envelope unless its detector.method is "
           "'threshold')")
     return 0

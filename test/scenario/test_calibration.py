@@ -20,7 +20,11 @@ def test_calibration_writes_an_envelope_below_the_single_threshold_away_from_sti
     assert env["threshold"] < 0.5 * single
     assert env["threshold"] + env["stick_threshold"] > single      # the line higher at a stick,
     assert env["threshold_ceiling"] == single                      # capped at the single one
-    assert env["tracking_threshold"] > 0.0 and env["tracking_stick_threshold"] >= 0.0
+    # the joint held by stiction tracks its slow reference more closely than a moving one:
+    # the tracking line falls while stuck, at most to c0 / stick_margin (3)
+    assert env["tracking_threshold"] > 0.0 and env["tracking_stick_threshold"] < 0.0
+    assert (env["tracking_threshold"] + env["tracking_stick_threshold"]
+            >= env["tracking_threshold"] / 3.0 * (1.0 - 1e-6))
     path = tmp_path / "sec6.thresholds.yaml"
     calibration.write(record, path)
     raw["thresholds_file"] = str(path)
@@ -39,8 +43,9 @@ def test_the_command_prints_both_tests_and_writes_what_it_printed(tmp_path, caps
     record = yaml.safe_load(out.read_text())
     env = record["envelopes"]["m1"]
     assert f"m1: threshold {record['thresholds']['m1']:.6g} rad/s" in printed
+    assert env["stick_threshold"] > 0.0 > env["tracking_stick_threshold"]   # both signs shown
     assert (f"|e| > min({env['threshold']:.6g} + {env['stick_threshold']:.6g} z, "
             f"{env['threshold_ceiling']:.6g}) rad/s or "
-            f"|q - q_d| > {env['tracking_threshold']:.6g} + "
-            f"{env['tracking_stick_threshold']:.6g} z rad") in printed
+            f"|q - q_d| > {env['tracking_threshold']:.6g} - "
+            f"{-env['tracking_stick_threshold']:.6g} z rad") in printed
     assert "method: envelope, the default" in printed

@@ -106,7 +106,7 @@ def test_self_commissioned_detector_finds_both_faults_with_no_false_alarm(result
 
 
 def test_calibrated_envelope_finds_both_faults_with_no_false_alarm(result):
-    """The envelope is fitted on our controller's calibration runs (stick terms >= 0, a
+    """The envelope is fitted on our controller's calibration runs (a rising residual stick term, a
     tracking-error channel), and judged by the detector's normalised statistic."""
     res, out = result
     envelopes = json.loads((out / "envelopes.json").read_text())["sec5"]["1000.0"]

@@ -72,6 +72,34 @@ def test_tracking_error_and_k_hat_channels_each_raise_the_flag():
     assert det.update(K_CHANNEL_AFTER_S, 0.0, 1.0, 0.0, 0.79)
 
 
+def test_a_falling_tracking_stick_line_lowers_the_threshold_while_stuck():
+    """tracking_stick_threshold < 0 (what mrr calibrate writes where the joint held by
+    stiction tracks more closely than a moving one, Section VI): the tracking channel is
+    tested at tracking_threshold + tracking_stick_threshold z while stuck, the moving level
+    once z has decayed."""
+    cfg = dict(threshold=1.0, tracking_threshold=6e-4, arm_delay=0.0, stick_speed=0.01)
+    falling = FaultDetector(DetectorConfig(**cfg, tracking_stick_threshold=-4e-4))
+    flat = FaultDetector(DetectorConfig(**cfg))
+    assert falling.update(0.0, 0.0, 0.0, 2.5e-4)        # stuck: above 6e-4 - 4e-4
+    assert not flat.update(0.0, 0.0, 0.0, 2.5e-4)
+    moving = FaultDetector(DetectorConfig(**cfg, tracking_stick_threshold=-4e-4))
+    assert not moving.update(0.0, 0.0, 1.0, 5.5e-4)     # moving: the level 6e-4 holds
+
+
+@pytest.mark.parametrize("settings, field", [
+    (dict(threshold=0.01, stick_threshold=-0.01), "detector.stick_threshold"),
+    (dict(threshold=0.01, tracking_threshold=6e-4, tracking_stick_threshold=-6e-4),
+     "detector.tracking_stick_threshold"),
+])
+def test_a_stick_line_reaching_zero_is_refused_naming_the_field(settings, field):
+    with pytest.raises(ConfigError) as err:
+        build_module_config({"detector": settings})
+    assert field in str(err.value) and "must be > 0" in str(err.value)
+    # just above zero is a valid line; tracking off (0) takes no rule
+    ok = {k: v * 0.99 if "stick" in k else v for k, v in settings.items()}
+    build_module_config({"detector": ok})
+    build_module_config({"detector": {"tracking_stick_threshold": -1.0}})
+
 def test_learner_takes_the_margins_over_the_window():
     learner = EnvelopeLearner(duration=1.0, margin=2.0, stick_margin=3.0, k_step=0.1,
                               motion_speed=0.01)

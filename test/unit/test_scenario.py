@@ -68,6 +68,8 @@ def test_a_thresholds_file_envelope_goes_to_envelope_modules_its_threshold_to_th
     ({"m9": ENVELOPE}, "names module 'm9', not in the scenario"),
     ({"m1": 0.004}, "envelopes.m1 must be a mapping"),
     ({"m1": {**ENVELOPE, "stick_threshold": -1.0}}, "modules[0].detector.stick_threshold"),
+    ({"m1": {**ENVELOPE, "tracking_stick_threshold": -1.0}},
+     "modules[0].detector.tracking_stick_threshold: tracking_threshold + "),
 ])
 def test_a_bad_thresholds_file_envelope_is_refused_naming_it(tmp_path, envelopes, message):
     raw = thresholds_file(tmp_path, {"thresholds": {"m1": 0.01}, "envelopes": envelopes})
