@@ -19,7 +19,10 @@ unbalanced command), while elsewhere the fault-free residual is an order of magn
 * a **tracking-error channel**: :math:`|q - q_d| > \varepsilon_q + \varepsilon_{q,stick} z`
   (``tracking_threshold``, ``tracking_stick_threshold``; 0 = off). It covers what the
   residual cannot see: a fault while the joint is stuck (the lost torque then only shows as
-  the joint not following), where the residual's threshold is raised.
+  the joint not following), where the residual's threshold is raised. Its stick term may be
+  negative: a joint held by stiction can follow a slow reference more closely than a moving
+  one (Section VI), and the line then falls while stuck (to at most a third of
+  :math:`\varepsilon_q` as learned or calibrated; a line reaching zero is refused).
 
 * a **K_tau channel**: the module's own effectiveness estimate (``core/health.py``, a
   least-squares fit of the motor equation with the coupling absorbed in its inertia term)

@@ -96,8 +96,14 @@ gain or offset step moves the sensor alone: :math:`\Delta d = -\eta\Delta\tau_s/
 ratio is exactly 1. So the ratio :math:`r = |\eta\Delta\tau_s/\gamma| / |\Delta d|` of the
 largest one-sample sensor jump in the ``window`` before the detection to the change of ``d``
 across it names the torque sensor at ``r >= sensor_ratio``, the actuator at
-``r <= actuator_ratio``, and ``unknown`` between. A largest jump below 6 standard deviations
-of the sensor's increment noise names the actuator: the sensor did not step, and a detection
+``r <= actuator_ratio``, and ``unknown`` between. A jump where the joint comes to rest,
+breaks free or reverses (its speed halves, doubles or changes sign in one sample, from a
+tenth of ``moving_velocity`` up) is not taken when another is there: stiction jolts the link
+torque then. Seen in Section VI: a fault landing as the joint slowed into a stick dipped the
+sensor by the link's share of the lost torque, and the sensor jumped back as the joint came
+to rest; the return, the larger jump, read as a sensor step (ratio 1.1-1.3).
+A largest jump below 6 standard deviations of the sensor's increment noise names the
+actuator: the sensor did not step, and a detection
 later than the window after an actuator onset (``threshold: auto`` at 37 and 70 ms in
 Section V) finds only noise there, whose ratio to the little change of ``d`` left read as the
 sensor's.
@@ -140,6 +146,20 @@ NOISE_MIN_SAMPLES = 40
 NOISE_LARGE_WEIGHT = 0.1
 # the K_tau-above-one signature is judged after the module was armed this long [s]
 K_SETTLE_S = 1.0
+# onset jump: a sample whose speed falls or rises by more than this share, or reverses, is a
+# stick transition (from this share of moving_velocity up; below it the joint is at rest)
+STOP_SHARE = 0.5
+REST_SHARE = 0.1
+
+
+def _stick_transition(v0: float, v1: float, rest: float) -> bool:
+    """Whether the joint came to rest, broke free or reversed between two samples of its
+    velocity: stiction then jolts the link torque, a jump of the sensor that is neither a
+    sensor step nor the actuator's share of a fault."""
+    a, b = abs(v0), abs(v1)
+    if max(a, b) < rest:
+        return False                  # at rest throughout: a jump there is evidence
+    return v0 * v1 <= 0.0 or min(a, b) < STOP_SHARE * max(a, b)
 
 
 class FaultIsolator:
@@ -152,7 +172,7 @@ class FaultIsolator:
         # a sensor reading's share of the torque balance d (motor side), eq. (8): eta/gamma
         self._kappa = nominal.sensor_gain / nominal.gear_ratio
         self._n = max(4, math.ceil(config.window / control_period) + 1)
-        self._hist: deque[tuple[float, float]] = deque(maxlen=self._n)   # (tau_s, d)
+        self._hist: deque[tuple[float, float, float]] = deque(maxlen=self._n)  # tau_s, d, qdot
         self._ns = max(4, math.ceil(config.step_window / control_period))
         self._steps: deque[tuple] = deque(maxlen=2 * self._ns + 2)   # (dtau, d, qdot)
         # d of the same samples alone: the step test's means are summed from it at C speed
@@ -210,7 +230,7 @@ class FaultIsolator:
         d = (tau_applied - self._m * (qdot - v0) / dt - n.viscous * qdot
              - (n.coulomb + n.static * math.exp(-n.stribeck * qdot * qdot)) * s
              - (n.sensor_gain * tau_s + n.sensor_offset) / n.gear_ratio)
-        self._hist.append((tau_s, d))
+        self._hist.append((tau_s, d, qdot))
         if not judge:
             self._clear_steps()
             self._same_tau = self._same_enc = 0
@@ -383,7 +403,10 @@ class FaultIsolator:
             return UNKNOWN
         steps = [hist[k][0] - hist[k - 1][0] for k in range(1, len(hist))]
         typical = sorted(steps)[len(steps) // 2]
-        k = max(range(len(steps)), key=lambda i: abs(steps[i] - typical)) + 1
+        rest = REST_SHARE * self.config.moving_velocity
+        candidates = [i for i in range(len(steps))
+                      if not _stick_transition(hist[i][2], hist[i + 1][2], rest)]
+        k = max(candidates or range(len(steps)), key=lambda i: abs(steps[i] - typical)) + 1
         reading = steps[k - 1] - typical                 # in the sensor's unit
         jump = reading * self._kappa                     # its share of d, motor side
         before = [h[1] for h in hist[max(0, k - 3):k]]

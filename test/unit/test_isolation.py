@@ -123,6 +123,21 @@ def test_a_section_vi_actuator_fault_is_still_named_actuator():
     assert res.metrics["m1"]["detection_classes"] == ["actuator"]
 
 
+@pytest.mark.parametrize(("onset", "severity", "seed"), [(4.76, 0.4, 1060), (6.546, 0.2, 1061)])
+def test_a_fault_as_the_joint_comes_to_rest_is_named_actuator(onset, severity, seed):
+    """Two cases of the full campaign, as drawn there: the fault lands as the joint slows
+    into a stick, and the tracking channel's falling stick line flags it within 15 ms. The
+    sensor dips at the onset (the link's share of the lost torque) and jumps back as the
+    joint comes to rest (stiction holds the link); the return is the larger jump, and taken
+    as the onset it read as a sensor step (ratio 1.14 and 1.27: torque_sensor). The onset
+    jump is not taken at a stick transition."""
+    raw = copy.deepcopy(scenario.load_raw(resolve_config("paper_sec6")))
+    raw["seed"], raw["duration"] = seed, onset + 0.5
+    raw["events"] = [{"t": onset, "module": "m1", "actuator_effectiveness": severity}]
+    m = runner.run(scenario.from_dict(raw), plots=False).metrics["m1"]
+    assert len(m["detections_s"]) == 1 and m["detections_s"][0] - onset <= 0.015
+    assert m["detection_classes"] == ["actuator"]
+
 def test_no_sensor_signature_in_a_fault_free_run_with_a_payload_step():
     s = sec5([{"t": 0.8, "payload_mass": 3.0}], 2.0)
     res = runner.run(s, plots=False)
