@@ -31,8 +31,9 @@ falls where the channel reads smaller while stuck than while moving (the trackin
 Section VI's module, whose joint held by stiction follows its slow reference closely), down
 to at most ``c0 / stick_margin`` at z = 1 (:meth:`ChannelFit.envelope`). Kept flat instead,
 as before, it held the tracking channel at its moving level through a stick, where a fault
-shows first (Section VI faults at a stick found 40-50 ms later than self-commissioning found
-them). The K_tau channel stays off. A threshold from
+shows first: the four Section VI faults of the full campaign that landed at a stick were
+found 31-59 ms later than with the falling line (README, Thresholds). The K_tau channel
+stays off. A threshold from
 these runs flagged a healthy Section V module whose base neighbour the bridge had braked
 (test_bridge_core.py), because the estimate absorbs the coupling, which no variant
 changes that way; and one taken below the lowest estimate of these runs (the rule

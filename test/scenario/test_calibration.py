@@ -49,3 +49,13 @@ def test_the_command_prints_both_tests_and_writes_what_it_printed(tmp_path, caps
             f"|q - q_d| > {env['tracking_threshold']:.6g} - "
             f"{-env['tracking_stick_threshold']:.6g} z rad") in printed
     assert "method: envelope, the default" in printed
+
+
+def test_round_up_never_shrinks_a_threshold_or_a_stick_slope():
+    """Toward +inf, also for a falling stick slope (a negative one rounded toward zero)."""
+    for x in (0.0148862123, 1.23456789, -0.000405519456, -1.23456789):
+        r = calibration.round_up(x)
+        assert r >= x and abs(r - x) <= 1e-5 * abs(x), x
+    assert calibration.round_up(0.0148862123) == 0.0148863
+    assert calibration.round_up(-0.000405519456) == -0.000405519
+    assert calibration.round_up(0.0) == 0.0
