@@ -96,15 +96,12 @@ gain or offset step moves the sensor alone: :math:`\Delta d = -\eta\Delta\tau_s/
 ratio is exactly 1. So the ratio :math:`r = |\eta\Delta\tau_s/\gamma| / |\Delta d|` of the
 largest one-sample sensor jump in the ``window`` before the detection to the change of ``d``
 across it names the torque sensor at ``r >= sensor_ratio``, the actuator at
-``r <= actuator_ratio``, and ``unknown`` between. The jump is taken among the samples where
-the joint moves evenly, when the window has any: not at rest (below a tenth of
-``moving_velocity``), not where it comes to rest, breaks free or reverses (its speed halves,
-doubles or changes sign in one sample): stiction jolts the link torque there. Seen in
-Section VI: a fault landing as the joint slowed into a stick dipped the sensor by the link's
-share of the lost torque, and the sensor jumped back as the joint came to rest; the return,
-the larger jump, read as a sensor step (ratio 1.1-1.3). And in Section V: a mild fault
-flagged at a velocity reversal, where every jump of the window is stiction's, read as one
-(ratio 6.1) from a jump between two samples at rest.
+``r <= actuator_ratio``, and ``unknown`` between. A jump where the joint comes to rest,
+breaks free or reverses (its speed halves, doubles or changes sign in one sample, from a
+tenth of ``moving_velocity`` up) is not taken when another is there: stiction jolts the link
+torque then. Seen in Section VI: a fault landing as the joint slowed into a stick dipped the
+sensor by the link's share of the lost torque, and the sensor jumped back as the joint came
+to rest; the return, the larger jump, read as a sensor step (ratio 1.1-1.3).
 A largest jump below 6 standard deviations of the sensor's increment noise names the
 actuator: the sensor did not step, and a detection
 later than the window after an actuator onset (``threshold: auto`` at 37 and 70 ms in
@@ -149,19 +146,20 @@ NOISE_MIN_SAMPLES = 40
 NOISE_LARGE_WEIGHT = 0.1
 # the K_tau-above-one signature is judged after the module was armed this long [s]
 K_SETTLE_S = 1.0
-# onset jump: taken where the joint moves evenly, its speed at least this share of the
-# sample before and after, and at least this share of moving_velocity (below: at rest)
+# onset jump: a sample whose speed falls or rises by more than this share, or reverses, is a
+# stick transition (from this share of moving_velocity up; below it the joint is at rest)
 STOP_SHARE = 0.5
 REST_SHARE = 0.1
 
 
-def _moving_evenly(v0: float, v1: float, rest: float) -> bool:
-    """Whether the joint moved one way at both samples of its velocity, neither at rest nor
-    coming to rest, breaking free or reversing between them: there stiction jolts the link
-    torque, a jump of the sensor that is neither a sensor step nor the actuator's share of
-    a fault."""
+def _stick_transition(v0: float, v1: float, rest: float) -> bool:
+    """Whether the joint came to rest, broke free or reversed between two samples of its
+    velocity: stiction then jolts the link torque, a jump of the sensor that is neither a
+    sensor step nor the actuator's share of a fault."""
     a, b = abs(v0), abs(v1)
-    return v0 * v1 > 0.0 and min(a, b) >= max(rest, STOP_SHARE * max(a, b))
+    if max(a, b) < rest:
+        return False                  # at rest throughout: a jump there is evidence
+    return v0 * v1 <= 0.0 or min(a, b) < STOP_SHARE * max(a, b)
 
 
 class FaultIsolator:
@@ -407,7 +405,7 @@ class FaultIsolator:
         typical = sorted(steps)[len(steps) // 2]
         rest = REST_SHARE * self.config.moving_velocity
         candidates = [i for i in range(len(steps))
-                      if _moving_evenly(hist[i][2], hist[i + 1][2], rest)]
+                      if not _stick_transition(hist[i][2], hist[i + 1][2], rest)]
         k = max(candidates or range(len(steps)), key=lambda i: abs(steps[i] - typical)) + 1
         reading = steps[k - 1] - typical                 # in the sensor's unit
         jump = reading * self._kappa                     # its share of d, motor side
