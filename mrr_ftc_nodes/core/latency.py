@@ -9,13 +9,15 @@ block, and at FIFO take in the messages on time.
 
 * ``rt_priority`` > 0 (default 50, as ros2_control's control node uses): ``SCHED_FIFO`` at
   that priority for every thread of the process, the DDS transport's receive threads
-  included (Linux; needs root or ``CAP_SYS_NICE``/``RLIMIT_RTPRIO``). A node woken by its
-  samples then runs before the ordinary processes of the machine instead of waiting for a
-  time slice: on a loaded machine a module starved by the scheduler past its 200 ms
-  liveliness lease was reported lost and its joint braked. Every node of the stack only
-  blocks in its wait set between steps, so it cannot starve the others; the kernel's RT
-  throttling (``sched_rt_runtime_us``) bounds it anyway. Refused by the OS: reported (a
-  warning), the node runs on with the normal policy.
+  included, but Fast DDS's timed-event and asynchronous-writer threads
+  (NORMAL_POLICY_THREADS) (Linux; needs root or ``CAP_SYS_NICE``/``RLIMIT_RTPRIO``). A
+  node woken by its samples then runs before the ordinary processes of the machine instead
+  of waiting for a time slice: on a loaded machine a module starved by the scheduler past
+  its 200 ms liveliness lease was reported lost and its joint braked. Every FIFO thread of
+  the stack blocks between its pieces of work (the loops in their wait sets, the receive
+  threads on their sockets), so it cannot starve the others; the kernel's RT throttling
+  (``sched_rt_runtime_us``) bounds it anyway. Refused by the OS: reported (a warning), the
+  node runs on with the normal policy.
 * ``gc_freeze`` (default on): ``gc.freeze()`` after start-up moves every object allocated
   so far to a permanent generation, so later collections scan only what the loop allocates (the ROS
   type support and the node itself are large); with ``gc_threshold`` the young-generation
@@ -41,15 +43,32 @@ from dataclasses import dataclass
 
 from mrr_ftc_nodes.core.schema import setting
 
+# Threads kept at the normal policy whatever rt_priority says; what they run may wait.
+# * Fast DDS's asynchronous writer thread ("dds.asyn.<n>.<m>": it sends the discovery
+#   traffic). Its flow-controller loop tries the writers' locks and tries again while one is
+#   held: at FIFO, when a participant appeared or left, it spun on a core (perf: trylock and
+#   GUID compares in FlowControllerImpl::run), the lock's holder presumably waiting for a CPU
+#   behind it, for up to about a second (until the kernel's RT throttling); healthy modules
+#   so starved were reported lost (bench_kill.py: 44 in 30 kills, 0 at the normal policy).
+# * Fast DDS's timed-event thread ("dds.ev.<n>": heartbeats, lease checks, repair delays).
+#   Every write on a reliable writer signals it, and at FIFO each of those wake-ups preempted
+#   the writing thread, or whatever normal-policy thread ran on the other core (the lockstep
+#   bridge with 3 modules: about 27 wake-ups of it per step, and 33 involuntary switches of
+#   the loop; at the normal policy 5 and 7). A lease
+#   checked late reports a silent module late, never a healthy one lost: the assertions are
+#   taken in by the receive threads ("dds.udp.<port>", kept at FIFO) and sent by the writing
+#   thread itself (a manual-by-topic assertion sends its heartbeat from the asserting call).
+NORMAL_POLICY_THREADS = ("dds.ev.", "dds.asyn.")
+
 
 @dataclass(frozen=True)
 class LatencyConfig:
     """Latency settings of one node process (applied once at start)."""
 
     rt_priority: int = setting(
-        50, "SCHED_FIFO priority of every thread of the node's process, 0 = normal "
-        "scheduling (Linux; needs root or CAP_SYS_NICE, else a warning) [-]", ge=0, le=99,
-        read_only=True)
+        50, "SCHED_FIFO priority of every thread of the node's process but the DDS "
+        "timed-event and asynchronous-writer threads, 0 = normal scheduling (Linux; needs "
+        "root or CAP_SYS_NICE, else a warning) [-]", ge=0, le=99, read_only=True)
     gc_freeze: bool = setting(
         True, "gc.freeze() once started: later garbage collections scan only what the loop "
         "allocates [-]", read_only=True)
@@ -62,28 +81,45 @@ class LatencyConfig:
         "none whatever is set (Linux) [ns]", ge=0, le=1_000_000, read_only=True)
 
 
+def thread_name(tid: int) -> str:
+    """The name of thread ``tid`` of this process (``/proc/self/task/<tid>/comm``), "" if
+    it ended or cannot be read."""
+    try:
+        with open(f"/proc/self/task/{tid}/comm") as f:
+            return f.read().strip()
+    except OSError:
+        return ""
+
+
 def set_fifo(priority: int, *, main_thread: bool = True) -> int:
-    """SCHED_FIFO at ``priority`` for every thread of this process now (but the main one
-    unless ``main_thread``: that one is set to the normal policy, which a process started at
-    FIFO by :func:`start_at_fifo` would otherwise keep); the number of threads set to FIFO.
+    """SCHED_FIFO at ``priority`` for every thread of this process now but those named in
+    NORMAL_POLICY_THREADS (and the main one unless ``main_thread``); those are set to the
+    normal policy, which a process started at FIFO by :func:`start_at_fifo` would otherwise
+    give them. Returns the number of threads set to FIFO.
     With ``SCHED_RESET_ON_FORK`` neither child processes nor threads started later inherit
     it (a process started from here, e.g. a CLI command's Python start-up, must not run at
     the nodes' priority): call it once the node and its DDS threads exist."""
     param = os.sched_param(priority)
     policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+    normal = os.sched_param(0)
     try:
         tids = [int(t) for t in os.listdir("/proc/self/task")]
     except OSError:
         tids = [0]
     if not main_thread:
         tids = [t for t in tids if t not in (0, os.getpid())]
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))   # always permitted
+        os.sched_setscheduler(0, os.SCHED_OTHER, normal)       # always permitted
+    done = 0
     for tid in tids:
         try:
-            os.sched_setscheduler(tid, policy, param)
+            if thread_name(tid).startswith(NORMAL_POLICY_THREADS):
+                os.sched_setscheduler(tid, os.SCHED_OTHER, normal)
+            else:
+                os.sched_setscheduler(tid, policy, param)
+                done += 1
         except ProcessLookupError:
             continue          # the thread ended meanwhile
-    return len(tids)
+    return done
 
 
 def set_timer_slack(ns: int) -> int:

@@ -81,6 +81,39 @@ def test_rt_priority_can_leave_the_main_thread_alone():
     assert out[1] == "True True"
 
 
+def test_the_dds_event_thread_is_kept_at_the_normal_policy():
+    """Fast DDS names its timed-event thread dds.ev.<n> and its asynchronous writer thread
+    dds.asyn.<n>.<m>: both stay at the normal policy, every other thread goes to FIFO."""
+    out = subprocess.run([sys.executable, "-c", (
+        "import ctypes, os, threading, time\n"
+        "from mrr_ftc_nodes.core.latency import LatencyConfig, apply\n"
+        "named = threading.Event()\n"
+        "def event_thread():\n"
+        "    ctypes.CDLL(None).prctl(15, b'dds.ev.0', 0, 0, 0)\n"     # PR_SET_NAME
+        "    named.set(); time.sleep(2)\n"
+        "def receive_thread():\n"
+        "    ctypes.CDLL(None).prctl(15, b'dds.udp.7400', 0, 0, 0)\n"
+        "    named.set(); time.sleep(2)\n"
+        "def writer_thread():\n"
+        "    ctypes.CDLL(None).prctl(15, b'dds.asyn.0.0', 0, 0, 0)\n"
+        "    named.set(); time.sleep(2)\n"
+        "for target in (event_thread, receive_thread, writer_thread):\n"
+        "    named.clear(); threading.Thread(target=target).start(); named.wait(5)\n"
+        "line = apply(LatencyConfig(rt_priority=5, gc_freeze=False))[0]\n"
+        "print(line)\n"
+        "for t in sorted(os.listdir('/proc/self/task')):\n"
+        "    name = open(f'/proc/self/task/{t}/comm').read().strip()\n"
+        "    fifo = os.sched_getscheduler(int(t)) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO\n"
+        "    print(name, fifo)\n")],
+        cwd=ROOT, capture_output=True, text=True, check=True).stdout.splitlines()
+    if "refused" in out[0]:
+        pytest.skip("SCHED_FIFO refused here")
+    assert out[0] == "latency.rt_priority: SCHED_FIFO at priority 5 (2 threads)"
+    policies = dict(line.rsplit(" ", 1) for line in out[1:])
+    assert policies == {"python": "True", "dds.ev.0": "False", "dds.udp.7400": "True",
+                        "dds.asyn.0.0": "False"}
+
+
 def test_a_node_process_is_started_at_fifo_and_its_later_threads_inherit_it():
     """What the launchers (mrr up, mrr demo, the soak) do to each node process they start."""
     child = subprocess.Popen(
