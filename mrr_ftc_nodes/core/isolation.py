@@ -23,7 +23,10 @@ them at all):
   sample, not after ``frozen_samples`` (at 200 Hz the controller drove the joint into
   saturation against the frozen position meanwhile, and the jolt flagged its neighbours);
 * *torque-sensor step*: a one-sample jump :math:`J` of :math:`\tau_s` (against the previous
-  increment) of at least 6 standard deviations of that increment's noise, and whose share
+  increment) of at least 6 standard deviations of that increment's noise (its robust
+  estimate, learned as the noise-burst test's below at every rate: the stiction transients
+  of the velocity reversals, which the test never judges, swelled a plain EWMA; Section V's
+  m1 at 1 kHz: 9.6 N m against a 10 N m offset's jump of 8.8), and whose share
   of the torque balance, :math:`\eta J/\gamma`, is at least 6 standard deviations of the
   test's statistic below (the change of the mean of ``d`` across the window, its noise
   learned from its own fault-free values), that
@@ -308,7 +311,7 @@ class FaultIsolator:
         noise = self._change_noise(after - before)
         jump = st[k][0] - st[k - 1][0]
         kappa = self._kappa
-        if (math.isnan(noise) or abs(jump) < JUMP_SIGMAS * math.sqrt(self._var_j)
+        if (math.isnan(noise) or abs(jump) < JUMP_SIGMAS * math.sqrt(self._jump_var())
                 or abs(jump) * kappa < 6.0 * noise):
             return ""
         pts = list(st)
@@ -338,6 +341,11 @@ class FaultIsolator:
         return (f"torque sensor stepped by {jump:.3g} (its unit; {jump * kappa:.3g} N m motor "
                 f"side), torque balance by {after - before:.3g} N m, ratio {ratio:.2f}")
 
+    def _jump_var(self) -> float:
+        """The step test's increment noise: the robust estimate once it has learned
+        ``MIN_CHANGES`` samples, the plain EWMA before."""
+        return self._var_quiet if self._fed_quiet > MIN_CHANGES else self._var_j
+
     def _change_noise(self, change: float) -> float:
         """Feed the step statistic of this sample; return its fault-free std learned from
         the samples older than the window (NaN until ``MIN_CHANGES`` were learned)."""
@@ -353,13 +361,11 @@ class FaultIsolator:
         return math.sqrt(self._var_change) if self._fed >= MIN_CHANGES else math.nan
 
     def _learn_quiet(self, dj2: float) -> None:
-        """The noise-burst test's sample: counted large or not, then learned (a running
-        mean over the first ``MIN_CHANGES``, then the EWMA; a large one at a tenth of the
-        weight and capped at the largeness bound, so a burst the test could not judge, at a
-        reversal, is learned only slowly)."""
-        if not self._noise_on:
-            return
-        window = self._large
+        """The robust increment noise's sample (the step test's floor at every rate, the
+        noise-burst test's level where it is on): counted large or not, then learned (a
+        running mean over the first ``MIN_CHANGES``, then the EWMA; a large one at a tenth
+        of the weight and capped at the largeness bound, so a burst the test could not
+        judge, or the stiction transient of a reversal, is learned only slowly)."""
         self._fed_quiet += 1
         if self._fed_quiet <= MIN_CHANGES:
             var = 0.0 if self._fed_quiet == 1 else self._var_quiet
@@ -367,10 +373,12 @@ class FaultIsolator:
             return
         bound = NOISE_SIGMAS ** 2 * self._var_quiet
         large = dj2 > bound
-        if len(window) == window.maxlen:
-            self._n_large -= window[0]
-        window.append(large)
-        self._n_large += large
+        if self._noise_on:
+            window = self._large
+            if len(window) == window.maxlen:
+                self._n_large -= window[0]
+            window.append(large)
+            self._n_large += large
         if large:
             self._var_quiet += NOISE_LARGE_WEIGHT * self._ewma * (bound - self._var_quiet)
         else:

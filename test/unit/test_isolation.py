@@ -138,6 +138,20 @@ def test_a_fault_as_the_joint_comes_to_rest_is_named_actuator(onset, severity, s
     assert len(m["detections_s"]) == 1 and m["detections_s"][0] - onset <= 0.015
     assert m["detection_classes"] == ["actuator"]
 
+
+def test_a_sensor_offset_below_the_reversals_increment_noise_is_found_by_the_step_test():
+    """A 10 N m offset on Section V's m1 jumps the reading by 8.8 N m at its sample: below
+    6 sigma of tau_s's plain increment noise there (9.6 N m, swollen by the stiction spikes
+    of the velocity reversals), above 6 sigma of its robust estimate. Found after the step
+    window and named; nobody else flagged."""
+    res = runner.run(sec5([{"t": 3.0, "module": "m1", "torque_sensor_offset": 10.0}], 3.5),
+                     plots=False)
+    m = res.metrics["m1"]
+    assert len(m["detections_s"]) == 1 and m["detections_s"][0] - 3.0 <= 0.06
+    assert m["detection_classes"] == ["torque_sensor"]
+    assert all(res.metrics[n]["detections_s"] == [] for n in ("m2", "m3"))
+
+
 def test_no_sensor_signature_in_a_fault_free_run_with_a_payload_step():
     s = sec5([{"t": 0.8, "payload_mass": 3.0}], 2.0)
     res = runner.run(s, plots=False)
