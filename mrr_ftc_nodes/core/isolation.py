@@ -184,7 +184,7 @@ class FaultIsolator:
         self._moving = [0, 0]         # samples of _steps with qdot > and < moving_velocity
         self._var_j = math.nan        # EWMA of the second difference of tau_s, squared
         self._ewma = 1.0 - math.exp(-control_period / 1.0)
-        self._var_quiet = 0.0         # the same, robust (the noise-burst test's noise)
+        self._var_quiet = 0.0         # the same, robust (the step floor, the noise-burst level)
         self._fed_quiet = 0
         n_noise = math.ceil(config.noise_window / control_period - 1e-9)
         self._noise_on = n_noise >= NOISE_MIN_SAMPLES      # off at low rates (see above)
