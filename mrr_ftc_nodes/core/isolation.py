@@ -43,6 +43,19 @@ them at all):
   neighbour braking jolts the link torque faster than the drive's differenced velocity
   follows, so ``d`` moves for a few samples and comes back: the halves disagree (without
   that test, a braked neighbour at the Section V start was named a torque-sensor step).
+  A step below that one-sample floor is looked for as a *level step*: a line with a step at
+  the candidate sample, fitted across the window by least squares (:class:`LineStepFit`),
+  whose step is at least ``FIT_SIGMAS`` = 8 of its standard deviations (0.4 of the
+  reading's noise std at 50 ms and 1 kHz, against 2.4 for a second difference). It stands
+  for :math:`J` in the tests above only if the reading is that line and step within
+  ``FIT_RESIDUAL`` noise std and the candidate's increment and the next carry at least
+  ``FIT_SHARE`` of it (an onset inside a control period spreads the step over two
+  samples); a curve the line does not follow (the break-free transient after a reversal
+  at the window's start) is no step. The statistic's acceleration comes from the
+  velocity's moving average over ``VELOCITY_MEAN_S``: a window's mean of ``d`` telescopes
+  to the velocities at its ends, whose sample-to-sample noise was most of the statistic's.
+  Section VI's smallest offsets (0.5 N m: 0.006 of the reading, 0.005 N m of ``d``) need
+  both at 1 kHz; at 200 Hz the 10-sample window leaves ``d``'s change below its 6 sigma.
 
 * *torque-sensor noise burst*: at least half (``NOISE_SHARE``) of the second differences
   :math:`J_k` of :math:`\tau_s` over ``noise_window`` beyond ``NOISE_SIGMAS`` = 6 standard
@@ -126,6 +139,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from itertools import islice
+from operator import mul
 
 from mrr_ftc_nodes.core.params import IsolationConfig, NominalModel
 
@@ -137,6 +151,17 @@ STEP_ISOLATION = 0.25
 # a sensor jump counts (step test and onset ratio) from this many standard deviations of the
 # noise of tau_s's increment
 JUMP_SIGMAS = 6.0
+# a level step fitted across the window (a jump too small for one sample) counts from this
+# many of its standard deviations
+FIT_SIGMAS = 8.0
+# ... and only if the reading is that line and step within this many noise std (RMS), with at
+# least this share of the step in the candidate sample's increment and the next
+FIT_RESIDUAL = 2.0
+FIT_SHARE = 0.5
+# the step statistic's acceleration comes from the velocity averaged over the whole samples
+# of this long [s] (none below 250 Hz: at 200 Hz a sample's velocity does not alternate,
+# and a two-sample mean only smeared the controller's answer to a step into the statistic)
+VELOCITY_MEAN_S = 0.008
 # values of the step statistic learned before its noise is trusted (a tenth of a second of
 # one-way motion at 1 kHz)
 MIN_CHANGES = 100
@@ -153,6 +178,81 @@ K_SETTLE_S = 1.0
 # stick transition (from this share of moving_velocity up; below it the joint is at rest)
 STOP_SHARE = 0.5
 REST_SHARE = 0.1
+
+
+class LineStepFit:
+    r"""Least squares of :math:`y_i = a + b\,i + c\,[i \ge k]` over the last ``n`` samples
+    (``i = 0`` the oldest), kept as running sums so that a sample costs O(1) whatever the
+    window's length (the residual, rarely asked for, is summed whole). The sums are of ``y``
+    less a reference taken when they are summed afresh, once per window length: no drift of
+    the running sums, and no cancellation against a large mean."""
+
+    def __init__(self, n: int, k: int):
+        if not 0 < k < n or n < 4:
+            raise ValueError(f"LineStepFit: need 0 < k < n and n >= 4, got n={n}, k={k}")
+        self.n, self.k = n, k
+        cols = [[1.0] * n, [float(i) for i in range(n)], [float(i >= k) for i in range(n)]]
+        g = [[sum(map(mul, u, v)) for v in cols] for u in cols]
+        det = (g[0][0] * (g[1][1] * g[2][2] - g[1][2] * g[2][1])
+               - g[0][1] * (g[1][0] * g[2][2] - g[1][2] * g[2][0])
+               + g[0][2] * (g[1][0] * g[2][1] - g[1][1] * g[2][0]))
+        # the inverse of the (symmetric) Gram matrix: its cofactors over the determinant
+        self._inv = [[(g[(j + 1) % 3][(i + 1) % 3] * g[(j + 2) % 3][(i + 2) % 3]
+                       - g[(j + 1) % 3][(i + 2) % 3] * g[(j + 2) % 3][(i + 1) % 3]) / det
+                      for j in range(3)] for i in range(3)]
+        self.step_sd = math.sqrt(self._inv[2][2])   # of c, for y's white noise of unit std
+        self._y: deque[float] = deque(maxlen=n)
+        self._ref = 0.0
+        # of y - ref: the sum, the sum of i y, the sum over i >= k
+        self._s0 = self._s1 = self._sh = 0.0
+        self._slid = 0
+
+    def clear(self) -> None:
+        self._y.clear()
+
+    def full(self) -> bool:
+        return len(self._y) == self.n
+
+    def push(self, y: float) -> None:
+        w = self._y
+        if len(w) < self.n:
+            w.append(y)
+            if len(w) == self.n:
+                self._resum()
+            return
+        ref = self._ref
+        old0, oldk = w[0] - ref, w[self.k] - ref
+        w.append(y)
+        self._slid += 1
+        if self._slid >= self.n:
+            self._resum()
+            return
+        y -= ref
+        rest = self._s0 - old0
+        self._s0 = rest + y
+        self._s1 += (self.n - 1) * y - rest
+        self._sh += y - oldk
+
+    def _resum(self) -> None:
+        w = self._y
+        ref = sum(w) / len(w)
+        z = [v - ref for v in w]
+        self._ref, self._slid = ref, 0
+        self._s0, self._s1, self._sh = sum(z), sum(map(mul, range(len(z)), z)), sum(z[self.k:])
+
+    def step(self) -> float:
+        """c, the fitted level step at sample k (the window must be full)."""
+        r = self._inv[2]
+        return r[0] * self._s0 + r[1] * self._s1 + r[2] * self._sh
+
+    def solve(self) -> tuple[float, float, float, float]:
+        """a, b, c and the residual sum of squares (the window must be full)."""
+        s0, s1, sh = self._s0, self._s1, self._sh
+        a, b, c = (r[0] * s0 + r[1] * s1 + r[2] * sh for r in self._inv)
+        k, ref = self.k, self._ref
+        rss = sum((v - ref - a - b * i - (c if i >= k else 0.0)) ** 2
+                  for i, v in enumerate(self._y))
+        return a + ref, b, c, rss
 
 
 def _stick_transition(v0: float, v1: float, rest: float) -> bool:
@@ -182,6 +282,12 @@ class FaultIsolator:
         # (the same left-to-right float sum as over the tuples, so the same result)
         self._d_win: deque[float] = deque(maxlen=2 * self._ns + 2)
         self._moving = [0, 0]         # samples of _steps with qdot > and < moving_velocity
+        # tau_s of the same samples, fitted by a line with a level step at the candidate
+        self._fit = LineStepFit(2 * self._ns + 2, self._ns + 1)
+        # the velocity's moving average, for the step statistic's acceleration
+        self._v_recent: deque[float] = deque(maxlen=max(1, int(VELOCITY_MEAN_S
+                                                               / control_period + 1e-9)))
+        self._v_mean = math.nan
         self._var_j = math.nan        # EWMA of the second difference of tau_s, squared
         self._ewma = 1.0 - math.exp(-control_period / 1.0)
         self._var_quiet = 0.0         # the same, robust (the step floor, the noise-burst level)
@@ -211,6 +317,8 @@ class FaultIsolator:
     def restart(self) -> None:
         """A new time base (hand-over, resync): no step across the gap is evidence."""
         self._prev = None
+        self._v_recent.clear()
+        self._v_mean = math.nan
         self._hist.clear()
         self._clear_steps()
         self._same_tau = self._same_enc = 0
@@ -234,6 +342,16 @@ class FaultIsolator:
              - (n.coulomb + n.static * math.exp(-n.stribeck * qdot * qdot)) * s
              - (n.sensor_gain * tau_s + n.sensor_offset) / n.gear_ratio)
         self._hist.append((tau_s, d, qdot))
+        # The step test's balance takes its acceleration from the velocity's moving average:
+        # a window's mean of d telescopes to the velocities at its two ends, whose noise
+        # (the drive's differenced velocity alternates sample to sample) was most of the
+        # statistic's (README, Sensor faults)
+        recent = self._v_recent
+        recent.append(qdot)
+        v_mean, v_mean0 = sum(recent) / len(recent), self._v_mean
+        self._v_mean = v_mean
+        d_step = (d if math.isnan(v_mean0)
+                  else d + self._m * ((qdot - v0) - (v_mean - v_mean0)) / dt)
         if not judge:
             self._clear_steps()
             self._same_tau = self._same_enc = 0
@@ -245,7 +363,7 @@ class FaultIsolator:
             return self._found(TORQUE_SENSOR, f"K_tau estimate {k_hat:.4f} above "
                                f"{cfg.k_above:g}: more torque than commanded, the torque "
                                "sensor reads low (its gain fell)")
-        step = self._sensor_step(tau_s - tau0, d, qdot)
+        step = self._sensor_step(tau_s, tau_s - tau0, d_step, qdot)
         if step:
             return self._found(TORQUE_SENSOR, step)
         moving = abs(qdot_d) > cfg.moving_velocity or abs(qdot) > cfg.moving_velocity
@@ -271,7 +389,7 @@ class FaultIsolator:
                                f"{moved:.3g} rad from the velocity")
         return ""
 
-    def _sensor_step(self, dtau: float, d: float, qdot: float) -> str:
+    def _sensor_step(self, tau_s: float, dtau: float, d: float, qdot: float) -> str:
         """The torque-sensor noise-burst test on the latest ``noise_window`` and the step
         test on the sample ``step_window`` ago (see above); neither across a velocity
         reversal or a stop (sticking friction moves tau_s and d alike)."""
@@ -290,6 +408,7 @@ class FaultIsolator:
             moving[0] -= old > v
             moving[1] -= old < -v
         st.append((dtau, d, qdot))
+        self._fit.push(tau_s)
         d_win = self._d_win
         d_win.append(d)
         moving[0] += qdot > v
@@ -311,8 +430,19 @@ class FaultIsolator:
         noise = self._change_noise(after - before)
         jump = st[k][0] - st[k - 1][0]
         kappa = self._kappa
-        if (math.isnan(noise) or abs(jump) < JUMP_SIGMAS * math.sqrt(self._jump_var())
-                or abs(jump) * kappa < 6.0 * noise):
+        if math.isnan(noise):
+            return ""
+        fitted = ""
+        if abs(jump) < JUMP_SIGMAS * math.sqrt(self._jump_var()):
+            # A step too small for one sample (or spread over two by the sensor's sampling)
+            # is still a level step of the reading's trend: the line fitted across the
+            # window with a step at the candidate sample has a far smaller noise than a
+            # second difference (0.4 against 2.4 sensor noise std at 50 ms and 1 kHz).
+            level = self._fitted_step(st[k][0] + st[k + 1][0])
+            if level is None:
+                return ""
+            jump, fitted = level, ", a level step fitted across the window"
+        if abs(jump) * kappa < 6.0 * noise:
             return ""
         pts = list(st)
         # The jump must start the change: a real change of the link torque (a neighbour
@@ -339,7 +469,27 @@ class FaultIsolator:
         if abs(early - late) > 1.0 - lo + 3.0 * 2.0 * noise / abs(jump * kappa):
             return ""
         return (f"torque sensor stepped by {jump:.3g} (its unit; {jump * kappa:.3g} N m motor "
-                f"side), torque balance by {after - before:.3g} N m, ratio {ratio:.2f}")
+                f"side{fitted}), torque balance by {after - before:.3g} N m, ratio {ratio:.2f}")
+
+    def _fitted_step(self, two_increments: float) -> float | None:
+        """The level step of tau_s at the candidate sample of a line fitted across the
+        window, if it is one: at least ``FIT_SIGMAS`` of its standard deviation (tau_s's
+        noise std taken as the second difference's over sqrt(6), white noise), the reading
+        a line and that step within ``FIT_RESIDUAL`` noise std (RMS), and at least
+        ``FIT_SHARE`` of the step in the increments of the candidate sample and the next (a
+        step the sensor's sampling spread over two). Without the last two, the break-free
+        transient after a reversal at the window's start, which no line follows, read as a
+        level step (Section V m1 at 500 Hz, 10.3 against increments of 0.2-0.4)."""
+        sigma = math.sqrt(self._jump_var() / 6.0)
+        fit = self._fit
+        if abs(fit.step()) < FIT_SIGMAS * fit.step_sd * sigma:
+            return None
+        _, b, level, rss = fit.solve()
+        if rss > FIT_RESIDUAL ** 2 * sigma * sigma * fit.n:
+            return None
+        if (two_increments - 2.0 * b) * level < FIT_SHARE * level * level:
+            return None
+        return level
 
     def _jump_var(self) -> float:
         """The step test's increment noise: the robust estimate once it has learned
@@ -387,6 +537,7 @@ class FaultIsolator:
     def _clear_steps(self) -> None:
         self._steps.clear()
         self._d_win.clear()
+        self._fit.clear()
         self._moving = [0, 0]
         self._large.clear()
         self._n_large = 0

@@ -1,9 +1,10 @@
 """Sensor faults in the physics and scenario events, and their isolation by the module."""
 import copy
 
+import numpy as np
 import pytest
 
-from mrr_ftc_nodes.core.isolation import CLASSES
+from mrr_ftc_nodes.core.isolation import CLASSES, LineStepFit
 from mrr_ftc_nodes.core.params import ConfigError
 from mrr_sim_bridge import runner, scenario
 from mrr_sim_bridge.campaign.matrix import SETUPS, auto_shift, base_raw, with_auto, with_rate
@@ -150,6 +151,48 @@ def test_a_sensor_offset_below_the_reversals_increment_noise_is_found_by_the_ste
     assert len(m["detections_s"]) == 1 and m["detections_s"][0] - 3.0 <= 0.06
     assert m["detection_classes"] == ["torque_sensor"]
     assert all(res.metrics[n]["detections_s"] == [] for n in ("m2", "m3"))
+
+
+def test_a_section_vi_offset_below_one_samples_jump_is_found_as_a_fitted_level_step():
+    """The full campaign's Section VI offset that no row found (0.05 -> 0.587 N m at 6.041 s,
+    drawn with seed 50078): the reading falls by 0.0058 over two samples (the onset lands
+    inside a control period), each increment below 6 sigma of the reading's second
+    difference. A line with a level step fitted across the step window finds it; the
+    torque balance moves by its share and the step is named."""
+    raw = copy.deepcopy(scenario.load_raw(resolve_config("paper_sec6")))
+    raw["seed"], raw["duration"] = 50078, 6.3
+    raw["events"] = [{"t": 6.041, "module": "m1", "torque_sensor_offset": 0.587}]
+    res = runner.run(scenario.from_dict(raw), plots=False)
+    m = res.metrics["m1"]
+    assert len(m["detections_s"]) == 1 and m["detections_s"][0] - 6.041 <= 0.06
+    assert m["detection_classes"] == ["torque_sensor"]
+    assert "level step fitted" in res.cores[0].isolation.evidence
+
+
+def test_the_sliding_line_step_fit_is_the_least_squares_fit_of_its_window():
+    # numpy's least squares as the oracle, at every sample of a sliding window over a trend
+    # with steps and noise and a large mean (the running sums re-summed every window)
+    n, k = 22, 11
+    rng = np.random.default_rng(3)
+    t = np.arange(200)
+    y = 150.0 + 0.02 * t + 0.5 * (t >= 60) - 0.3 * (t >= 140) + rng.normal(0, 0.01, t.size)
+    x = np.arange(n)
+    design = np.stack([np.ones(n), x, (x >= k).astype(float)], 1)
+    fit = LineStepFit(n, k)
+    assert fit.step_sd == pytest.approx(np.sqrt(np.linalg.inv(design.T @ design)[2, 2]))
+    for i, v in enumerate(y):
+        fit.push(float(v))
+        assert fit.full() == (i >= n - 1)
+        if not fit.full():
+            continue
+        window = y[i - n + 1:i + 1]
+        beta, rss = np.linalg.lstsq(design, window, rcond=None)[:2]
+        a, b, c, r = fit.solve()
+        assert (a, b, c) == pytest.approx(tuple(beta), abs=1e-9)
+        assert fit.step() == pytest.approx(beta[2], abs=1e-9)
+        assert r == pytest.approx(float(rss[0]), rel=1e-6, abs=1e-12)
+    with pytest.raises(ValueError, match="0 < k < n"):
+        LineStepFit(10, 10)
 
 
 def test_no_sensor_signature_in_a_fault_free_run_with_a_payload_step():
