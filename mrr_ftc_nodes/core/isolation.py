@@ -158,6 +158,7 @@ FIT_SIGMAS = 8.0
 # least this share of the step in the candidate sample's increment and the next
 FIT_RESIDUAL = 2.0
 FIT_SHARE = 0.5
+SQRT6 = math.sqrt(6.0)    # a second difference's std over white noise's
 # the step statistic's acceleration comes from the velocity averaged over the whole samples
 # of this long [s] (none below 250 Hz: at 200 Hz a sample's velocity does not alternate,
 # and a two-sample mean only smeared the controller's answer to a step into the statistic)
@@ -183,9 +184,9 @@ REST_SHARE = 0.1
 class LineStepFit:
     r"""Least squares of :math:`y_i = a + b\,i + c\,[i \ge k]` over the last ``n`` samples
     (``i = 0`` the oldest), kept as running sums so that a sample costs O(1) whatever the
-    window's length (the residual, rarely asked for, is summed whole). The sums are of ``y``
-    less a reference taken when they are summed afresh, once per window length: no drift of
-    the running sums, and no cancellation against a large mean."""
+    window's length. The sums are of ``y`` less a reference taken when they are summed
+    afresh, once per window length: no drift of the running sums, and no cancellation
+    against a large mean in the residual sum of squares."""
 
     def __init__(self, n: int, k: int):
         if not 0 < k < n or n < 4:
@@ -203,8 +204,8 @@ class LineStepFit:
         self.step_sd = math.sqrt(self._inv[2][2])   # of c, for y's white noise of unit std
         self._y: deque[float] = deque(maxlen=n)
         self._ref = 0.0
-        # of y - ref: the sum, the sum of i y, the sum over i >= k
-        self._s0 = self._s1 = self._sh = 0.0
+        # of y - ref: the sum, the sum of i y, the sum over i >= k, the sum of squares
+        self._s0 = self._s1 = self._sh = self._s2 = 0.0
         self._slid = 0
 
     def clear(self) -> None:
@@ -232,6 +233,7 @@ class LineStepFit:
         self._s0 = rest + y
         self._s1 += (self.n - 1) * y - rest
         self._sh += y - oldk
+        self._s2 += y * y - old0 * old0
 
     def _resum(self) -> None:
         w = self._y
@@ -239,6 +241,7 @@ class LineStepFit:
         z = [v - ref for v in w]
         self._ref, self._slid = ref, 0
         self._s0, self._s1, self._sh = sum(z), sum(map(mul, range(len(z)), z)), sum(z[self.k:])
+        self._s2 = sum(map(mul, z, z))
 
     def step(self) -> float:
         """c, the fitted level step at sample k (the window must be full)."""
@@ -249,10 +252,8 @@ class LineStepFit:
         """a, b, c and the residual sum of squares (the window must be full)."""
         s0, s1, sh = self._s0, self._s1, self._sh
         a, b, c = (r[0] * s0 + r[1] * s1 + r[2] * sh for r in self._inv)
-        k, ref = self.k, self._ref
-        rss = sum((v - ref - a - b * i - (c if i >= k else 0.0)) ** 2
-                  for i, v in enumerate(self._y))
-        return a + ref, b, c, rss
+        rss = self._s2 - (a * s0 + b * s1 + c * sh)     # y'y - beta' X'y
+        return a + self._ref, b, c, max(rss, 0.0)
 
 
 def _stick_transition(v0: float, v1: float, rest: float) -> bool:
@@ -284,10 +285,12 @@ class FaultIsolator:
         self._moving = [0, 0]         # samples of _steps with qdot > and < moving_velocity
         # tau_s of the same samples, fitted by a line with a level step at the candidate
         self._fit = LineStepFit(2 * self._ns + 2, self._ns + 1)
+        self._fit_floor = FIT_SIGMAS * self._fit.step_sd / SQRT6   # per unit of J's std
         # the velocity's moving average, for the step statistic's acceleration
         self._v_recent: deque[float] = deque(maxlen=max(1, int(VELOCITY_MEAN_S
                                                                / control_period + 1e-9)))
         self._v_mean = math.nan
+        self._v_sum = 0.0
         self._var_j = math.nan        # EWMA of the second difference of tau_s, squared
         self._ewma = 1.0 - math.exp(-control_period / 1.0)
         self._var_quiet = 0.0         # the same, robust (the step floor, the noise-burst level)
@@ -318,7 +321,7 @@ class FaultIsolator:
         """A new time base (hand-over, resync): no step across the gap is evidence."""
         self._prev = None
         self._v_recent.clear()
-        self._v_mean = math.nan
+        self._v_mean, self._v_sum = math.nan, 0.0
         self._hist.clear()
         self._clear_steps()
         self._same_tau = self._same_enc = 0
@@ -347,11 +350,17 @@ class FaultIsolator:
         # (the drive's differenced velocity alternates sample to sample) was most of the
         # statistic's (README, Sensor faults)
         recent = self._v_recent
-        recent.append(qdot)
-        v_mean, v_mean0 = sum(recent) / len(recent), self._v_mean
-        self._v_mean = v_mean
-        d_step = (d if math.isnan(v_mean0)
-                  else d + self._m * ((qdot - v0) - (v_mean - v_mean0)) / dt)
+        if recent.maxlen == 1:
+            d_step = d
+        else:
+            if len(recent) == recent.maxlen:
+                self._v_sum -= recent[0]
+            recent.append(qdot)
+            self._v_sum += qdot
+            v_mean, v_mean0 = self._v_sum / len(recent), self._v_mean
+            self._v_mean = v_mean
+            d_step = (d if math.isnan(v_mean0)
+                      else d + self._m * ((qdot - v0) - (v_mean - v_mean0)) / dt)
         if not judge:
             self._clear_steps()
             self._same_tau = self._same_enc = 0
@@ -433,12 +442,13 @@ class FaultIsolator:
         if math.isnan(noise):
             return ""
         fitted = ""
-        if abs(jump) < JUMP_SIGMAS * math.sqrt(self._jump_var()):
+        jump_sd = math.sqrt(self._jump_var())
+        if abs(jump) < JUMP_SIGMAS * jump_sd:
             # A step too small for one sample (or spread over two by the sensor's sampling)
             # is still a level step of the reading's trend: the line fitted across the
             # window with a step at the candidate sample has a far smaller noise than a
             # second difference (0.4 against 2.4 sensor noise std at 50 ms and 1 kHz).
-            level = self._fitted_step(st[k][0] + st[k + 1][0])
+            level = self._fitted_step(st[k][0] + st[k + 1][0], jump_sd)
             if level is None:
                 return ""
             jump, fitted = level, ", a level step fitted across the window"
@@ -471,7 +481,7 @@ class FaultIsolator:
         return (f"torque sensor stepped by {jump:.3g} (its unit; {jump * kappa:.3g} N m motor "
                 f"side{fitted}), torque balance by {after - before:.3g} N m, ratio {ratio:.2f}")
 
-    def _fitted_step(self, two_increments: float) -> float | None:
+    def _fitted_step(self, two_increments: float, jump_sd: float) -> float | None:
         """The level step of tau_s at the candidate sample of a line fitted across the
         window, if it is one: at least ``FIT_SIGMAS`` of its standard deviation (tau_s's
         noise std taken as the second difference's over sqrt(6), white noise), the reading
@@ -480,10 +490,10 @@ class FaultIsolator:
         step the sensor's sampling spread over two). Without the last two, the break-free
         transient after a reversal at the window's start, which no line follows, read as a
         level step (Section V m1 at 500 Hz, 10.3 against increments of 0.2-0.4)."""
-        sigma = math.sqrt(self._jump_var() / 6.0)
         fit = self._fit
-        if abs(fit.step()) < FIT_SIGMAS * fit.step_sd * sigma:
+        if abs(fit.step()) < self._fit_floor * jump_sd:
             return None
+        sigma = jump_sd / SQRT6
         _, b, level, rss = fit.solve()
         if rss > FIT_RESIDUAL ** 2 * sigma * sigma * fit.n:
             return None
