@@ -52,8 +52,9 @@ them at all):
   ``FIT_SHARE`` of it (an onset inside a control period spreads the step over two
   samples); a curve the line does not follow (the break-free transient after a reversal
   at the window's start) is no step. The statistic's acceleration comes from the
-  velocity's moving average over ``VELOCITY_MEAN_S``: a window's mean of ``d`` telescopes
-  to the velocities at its ends, whose sample-to-sample noise was most of the statistic's.
+  velocity's moving average over the whole samples of ``VELOCITY_MEAN_S`` (none at 200 Hz):
+  a window's mean of ``d`` telescopes to the velocities at its ends, whose
+  sample-to-sample noise was most of the statistic's.
   Section VI's smallest offsets (0.5 N m: 0.006 of the reading, 0.005 N m of ``d``) need
   both at 1 kHz; at 200 Hz the 10-sample window leaves ``d``'s change below its 6 sigma.
 
