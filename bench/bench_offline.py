@@ -3,8 +3,9 @@
     make bench            (or .venv/bin/python bench/bench_offline.py [--repeat N])
 
 Prints: wall time of the 60 s Section V run at 1 kHz (goal <= 2 s), and microseconds per
-step of one module's core (controller + observer + detector + K_tau estimator, and each part
-alone) and of the 3-link physics at the scenario's physics rate. Figures, not assertions.
+step of one module's core (controller + observer + detector + K_tau estimator + fault
+isolation, and each part alone) and of the 3-link physics at the scenario's physics rate.
+Figures, not assertions.
 """
 from __future__ import annotations
 
@@ -36,6 +37,9 @@ def core_costs(scen, steps=20000):
     q, tau_s = rec.series(name, "q"), rec.series(name, "tau_s")
     qdot = [0.0] + [float(q[k] - q[k - 1]) * scen.control_rate for k in range(1, t.size)]
     inputs = list(zip(t.tolist(), q.tolist(), qdot, tau_s.tolist(), strict=True))
+    tau_c = rec.series(name, "tau_c").tolist()
+    applied = [0.0, *tau_c[:-1]]                       # the command of the period before
+    with_applied = [(*a, u) for a, u in zip(inputs, applied, strict=True)]
     cores = runner.build_cores(scen)
     core = cores[0]
     dt = scen.control_period
@@ -51,10 +55,12 @@ def core_costs(scen, steps=20000):
         "  observer, eqs (34)-(38)": lambda a: fresh.observer.update(dt, a[2], a[3], 1.0),
         "  detector": lambda a: fresh.detector.update(a[0], 0.0),
         "  K_tau estimator": lambda a: fresh.health.update(dt, a[2], a[3], 1.0),
+        "  fault isolation (signatures)": lambda a: fresh.isolation.observe(
+            dt, a[1], a[2], a[3], a[4], a[2]),
     }
     for label, fn in parts.items():
         t0 = time.perf_counter()
-        for args in inputs:
+        for args in with_applied:
             fn(args)
         out[label] = (time.perf_counter() - t0) / len(inputs)
     return out
