@@ -118,7 +118,15 @@ breaks free or reverses (its speed halves, doubles or changes sign in one sample
 tenth of ``moving_velocity`` up) is not taken when another is there: stiction jolts the link
 torque then. Seen in Section VI: a fault landing as the joint slowed into a stick dipped the
 sensor by the link's share of the lost torque, and the sensor jumped back as the joint came
-to rest; the return, the larger jump, read as a sensor step (ratio 1.1-1.3).
+to rest; the return, the larger jump, read as a sensor step (ratio 1.1-1.3). A window in
+which the joint moves both ways (a velocity reversal, beyond a tenth of ``moving_velocity``
+each way) is looked at only before its first sample slower than ``moving_velocity``, and
+named ``actuator`` when no one-way motion is left before it: the link swings through the
+stuck joint's reversal and breaks away over several samples, each speeding the joint up by
+less than half. Seen in Section V, whose joints reverse together: a mild actuator fault
+flagged there (at its onset, or 0.6-1.6 s after it, the reversal's transient raising the
+residual) read the swing as a sensor step (ratio 0.82-1.25). A sensor step inside a
+reversal's slow band is then not told from the actuator's by its onset.
 A largest jump below 6 standard deviations of the sensor's increment noise names the
 actuator: the sensor did not step, and a detection
 later than the window after an actuator onset (``threshold: auto`` at 37 and 70 ms in
@@ -573,10 +581,20 @@ class FaultIsolator:
             return UNKNOWN
         steps = [hist[k][0] - hist[k - 1][0] for k in range(1, len(hist))]
         typical = sorted(steps)[len(steps) // 2]
-        rest = REST_SHARE * self.config.moving_velocity
-        candidates = [i for i in range(len(steps))
+        moving = self.config.moving_velocity
+        rest = REST_SHARE * moving
+        span = len(steps)
+        if any(h[2] > rest for h in hist) and any(h[2] < -rest for h in hist):
+            # a velocity reversal in the window: only the one-way motion before it is
+            # looked at (the docstring: stiction's break-away, not a step)
+            span = next(i for i, h in enumerate(hist) if abs(h[2]) < moving) - 1
+            if span < 1:
+                self.evidence = ("a velocity reversal in the window, no one-way motion "
+                                 "before it: no jump there is evidence")
+                return ACTUATOR
+        candidates = [i for i in range(span)
                       if not _stick_transition(hist[i][2], hist[i + 1][2], rest)]
-        k = max(candidates or range(len(steps)), key=lambda i: abs(steps[i] - typical)) + 1
+        k = max(candidates or range(span), key=lambda i: abs(steps[i] - typical)) + 1
         reading = steps[k - 1] - typical                 # in the sensor's unit
         jump = reading * self._kappa                     # its share of d, motor side
         before = [h[1] for h in hist[max(0, k - 3):k]]

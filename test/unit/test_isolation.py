@@ -140,6 +140,23 @@ def test_a_fault_as_the_joint_comes_to_rest_is_named_actuator(onset, severity, s
     assert m["detection_classes"] == ["actuator"]
 
 
+@pytest.mark.parametrize(("onset", "module", "seed"),
+                         [(8.383, "m1", 8383), (6.751, "m1", 6751), (7.782, "m2", 7782)])
+def test_a_mild_fault_flagged_at_a_velocity_reversal_is_named_actuator(onset, module, seed):
+    """Section V's joints reverse together at 8.378 s. A mild fault (K_tau = 0.8) there, or
+    one flagged there 0.6 and 1.6 s after its onset, saw in its window the link torque swing
+    through the stuck joints' reversal and break away (m1's reading by -85 -> -34 -> -15
+    N m in two samples at rest, then by -19 and -25 as it sped up by less than half per
+    sample): ratio 0.82, 1.02 and 1.25 against the balance, named torque_sensor. Only the
+    one-way motion before a reversal in the window is looked at."""
+    raw = copy.deepcopy(scenario.load_raw(resolve_config("paper_sec5")))
+    raw["seed"], raw["duration"] = seed, 8.6
+    raw["events"] = [{"t": onset, "module": module, "actuator_effectiveness": 0.8}]
+    m = runner.run(scenario.from_dict(raw), plots=False).metrics[module]
+    assert len(m["detections_s"]) == 1 and 8.38 <= m["detections_s"][0] <= 8.4
+    assert m["detection_classes"] == ["actuator"]
+
+
 def test_a_sensor_offset_below_the_reversals_increment_noise_is_found_by_the_step_test():
     """A 10 N m offset on Section V's m1 jumps the reading by 8.8 N m at its sample: below
     6 sigma of tau_s's plain increment noise there (9.6 N m, swollen by the stiction spikes
