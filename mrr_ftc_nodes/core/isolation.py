@@ -29,7 +29,10 @@ them at all):
   m1 at 1 kHz: 9.6 N m against a 10 N m offset's jump of 8.8), and whose share
   of the torque balance, :math:`\eta J/\gamma`, is at least 6 standard deviations of the
   test's statistic below (the change of the mean of ``d`` across the window, its noise
-  learned from its own fault-free values), that
+  learned from its own fault-free values: robustly, as the increment noise, where the step
+  window holds at least ``NOISE_MIN_SAMPLES`` samples and the jump is one sample's; the
+  plain average, tails included, at lower rates, where a real change of the link torque
+  reaches the sensor within one sample, and for a fitted level step below), that
   starts the change (the increment before it within ``STEP_ISOLATION`` :math:`|J|` of the
   ones before that: a physical torque change reaches the sensor through the link's
   compliance over several samples, and a neighbour braking or its braked joint coming to
@@ -315,6 +318,8 @@ class FaultIsolator:
         # statistic's own fault-free values, each fed only once it is older than the window
         # (a step under judgement never inflates the noise it is judged against).
         self._var_change = math.nan   # running mean, then EWMA, of (after - before)^2
+        self._var_change_robust = math.nan   # the same, robust (see _change_noise)
+        self._robust_floor = self._ns >= NOISE_MIN_SAMPLES   # (see _sensor_step)
         self._fed = 0
         self._pending: deque[tuple[int, float]] = deque()   # (sample number, change)
         self._sample = 0
@@ -445,10 +450,10 @@ class FaultIsolator:
         k = ns + 1                              # the candidate jump sample
         before = sum(islice(d_win, 1, k)) / (k - 1)
         after = sum(islice(d_win, k, None)) / (len(d_win) - k)
-        noise = self._change_noise(after - before)
+        plain, robust = self._change_noise(after - before)
         jump = st[k][0] - st[k - 1][0]
         kappa = self._kappa
-        if math.isnan(noise):
+        if math.isnan(plain):
             return ""
         fitted = ""
         jump_sd = math.sqrt(self._jump_var())
@@ -461,6 +466,17 @@ class FaultIsolator:
             if level is None:
                 return ""
             jump, fitted = level, ", a level step fitted across the window"
+        # The statistic's floor. Where a real change of the link torque reaches the sensor
+        # over several samples (the step window holds NOISE_MIN_SAMPLES, 800 Hz and up at
+        # 50 ms), a one-sample jump beyond 6 sigma of the robust increment noise that starts
+        # the change is itself rare, so the change of d need only stand out of its bulk: the
+        # robust noise (the post-reversal transients' tails swelled the plain one 3x in
+        # Section V, where a 20 N m offset on m1 fell below it). Elsewhere it must stand out
+        # of the tails too: at 200 Hz a 6-module chain's link torque changed by 1.4 N m in
+        # one sample with the balance (ratio 0.92; floors 0.78 robust, 1.63 plain), and a
+        # fitted level step is found wherever the reading bends within the window (Section
+        # V's m1 at 200 Hz, a fitted step of 3.1 N m, ratio 0.93, on the robust floor).
+        noise = robust if self._robust_floor and not fitted else plain
         if abs(jump) * kappa < 6.0 * noise:
             return ""
         pts = list(st)
@@ -515,9 +531,11 @@ class FaultIsolator:
         ``MIN_CHANGES`` samples, the plain EWMA before."""
         return self._var_quiet if self._fed_quiet > MIN_CHANGES else self._var_j
 
-    def _change_noise(self, change: float) -> float:
+    def _change_noise(self, change: float) -> tuple[float, float]:
         """Feed the step statistic of this sample; return its fault-free std learned from
-        the samples older than the window (NaN until ``MIN_CHANGES`` were learned)."""
+        the samples older than the window, plain and robust (a value beyond 6 sigma counts
+        capped and at a tenth of the weight, as in :meth:`_learn_quiet`); NaN until
+        ``MIN_CHANGES`` were learned."""
         pending = self._pending
         pending.append((self._sample, change))
         oldest = self._sample - self._ns - 1
@@ -525,9 +543,17 @@ class FaultIsolator:
             c = pending.popleft()[1]
             self._fed += 1
             w = max(self._ewma, 1.0 / self._fed)    # a running mean first, then the EWMA
+            c2 = c * c
             var = 0.0 if self._fed == 1 else self._var_change
-            self._var_change = var + w * (c * c - var)
-        return math.sqrt(self._var_change) if self._fed >= MIN_CHANGES else math.nan
+            self._var_change = var + w * (c2 - var)
+            var = 0.0 if self._fed == 1 else self._var_change_robust
+            bound = NOISE_SIGMAS ** 2 * var
+            if self._fed > MIN_CHANGES and c2 > bound:
+                c2, w = bound, NOISE_LARGE_WEIGHT * w
+            self._var_change_robust = var + w * (c2 - var)
+        if self._fed < MIN_CHANGES:
+            return math.nan, math.nan
+        return math.sqrt(self._var_change), math.sqrt(self._var_change_robust)
 
     def _learn_quiet(self, dj2: float) -> None:
         """The robust increment noise's sample (the step test's floor at every rate, the

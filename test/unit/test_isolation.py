@@ -170,6 +170,21 @@ def test_a_sensor_offset_below_the_reversals_increment_noise_is_found_by_the_ste
     assert all(res.metrics[n]["detections_s"] == [] for n in ("m2", "m3"))
 
 
+def test_a_sensor_offset_after_a_reversals_transient_is_found_on_the_robust_balance_floor():
+    """A 17 N m offset on Section V's m1 at 6.751 s, 1.5 s after a velocity reversal: the
+    torque balance moves by 1.72 N m, below 6 sigma of the step statistic as a plain average
+    learned it (1.97 N m, swollen by the post-reversal transients' tails), above 6 sigma of
+    its robust estimate. Found after the step window and named; nobody else flagged."""
+    raw = copy.deepcopy(scenario.load_raw(resolve_config("paper_sec5")))
+    raw["seed"], raw["duration"] = 6751, 7.05
+    raw["events"] = [{"t": 6.751, "module": "m1", "torque_sensor_offset": 17.0}]
+    res = runner.run(scenario.from_dict(raw), plots=False)
+    m = res.metrics["m1"]
+    assert len(m["detections_s"]) == 1 and m["detections_s"][0] - 6.751 <= 0.06
+    assert m["detection_classes"] == ["torque_sensor"]
+    assert all(res.metrics[n]["detections_s"] == [] for n in ("m2", "m3"))
+
+
 def test_a_section_vi_offset_below_one_samples_jump_is_found_as_a_fitted_level_step():
     """The full campaign's Section VI offset that no row found (0.05 -> 0.587 N m at 6.041 s,
     drawn with seed 50078): the reading falls by 0.0058 over two samples (the onset lands
