@@ -83,11 +83,13 @@ them at all):
   above ``k_above`` once the module has been armed for ``K_SETTLE_S`` (the estimate's start
   transient). An actuator delivers at most the torque it is commanded (:math:`K_\tau \le 1`
   in the model of eq. 6), so a fit that needs more explains a link torque the sensor reads
-  *low*: its gain fell. That is the gain fault the step test misses, a gain change while
-  the link torque is small (no jump at the onset) or on a joint whose load is proportional
-  to its acceleration, where the sensor and the actuator terms are collinear and the
-  estimate moves instead. The other direction is not separable that way: a gain that rose
-  reads as :math:`\hat K_\tau < 1`, an actuator loss (see the last paragraph). The rule is
+  *high*: its gain :math:`\eta` fell (eq. 8: it outputs :math:`\tau_J/\eta`). That is the
+  gain fault the step test misses, a gain change while the link torque is small (its onset
+  jump below the step test's floor: Section V's tip carries a tenth of the base's link
+  torque) or on a joint whose load is proportional to its acceleration, where the sensor
+  and the actuator terms are collinear and the estimate moves instead. The other direction
+  is not separable that way: a gain that rose reads low, :math:`\hat K_\tau < 1`, as an
+  actuator loss does (see the last paragraph). The rule is
   only applied while the module's flag is down: an estimate restarted by a detection is no
   evidence.
 
@@ -385,7 +387,7 @@ class FaultIsolator:
         if k_hat > cfg.k_above and self._judged_s >= K_SETTLE_S:
             return self._found(TORQUE_SENSOR, f"K_tau estimate {k_hat:.4f} above "
                                f"{cfg.k_above:g}: more torque than commanded, the torque "
-                               "sensor reads low (its gain fell)")
+                               "sensor reads high (its gain fell)")
         step = self._sensor_step(tau_s, tau_s - tau0, d_step, qdot)
         if step:
             return self._found(TORQUE_SENSOR, step)

@@ -287,7 +287,7 @@ class IsolationConfig:
     k_above: float = setting(
         1.1, "a K_tau estimate (core/health.py) above this names the torque sensor: an "
         "actuator delivers at most the torque it is commanded (K_tau <= 1), so the sensor "
-        "reads low (its gain fell); 1.5 = off, the estimate is clipped there [-]",
+        "reads high (its gain fell); 1.5 = off, the estimate is clipped there [-]",
         gt=1.0, le=1.5)
     policy_encoder: str = setting(
         "zero", "what the module does once its encoder is isolated as faulty: 'zero' "

@@ -338,7 +338,7 @@ def test_a_k_hat_above_one_names_the_torque_sensor_once_the_estimate_settled():
         return None
     assert first_found(lambda k: 1.1) is None
     k, found, why = first_found(lambda k: 1.12)
-    assert found == "torque_sensor" and "reads low" in why
+    assert found == "torque_sensor" and "reads high" in why
     assert k == pytest.approx(1000, abs=2)          # after 1 s armed, not at the first sample
     assert first_found(lambda k: 1.12, judge=False) is None
     k, found, _ = first_found(lambda k: 1.2 if k >= 2000 else 1.0)
@@ -346,9 +346,9 @@ def test_a_k_hat_above_one_names_the_torque_sensor_once_the_estimate_settled():
 
 
 def test_a_gain_that_fell_on_the_tip_module_is_named_the_torque_sensor_through_k_hat():
-    # Section V's tip: its load is proportional to its acceleration, so a gain step of 0.8
-    # has no onset jump the step test sees; the K_tau fit rises instead (the sensor reads
-    # less than the link gets), which no actuator fault can do
+    # Section V's tip carries a tenth of the base's link torque (9 against 98 N m RMS), so
+    # a gain step of 0.8 has no onset jump the step test sees; the K_tau fit rises instead
+    # (the sensor reads a quarter more than the link gets), which no actuator fault can do
     raw = copy.deepcopy(scenario.load_raw(resolve_config("paper_sec5")))
     gain = raw["modules"][2]["torque_sensor"]["gain"]
     raw["duration"], raw["events"] = 7.5, [{"t": 3.0, "module": "m3",
@@ -356,7 +356,7 @@ def test_a_gain_that_fell_on_the_tip_module_is_named_the_torque_sensor_through_k
     res = runner.run(scenario.from_dict(raw), plots=False)
     m = res.metrics["m3"]
     assert len(m["detections_s"]) == 1 and m["detection_classes"] == ["torque_sensor"]
-    assert "reads low" in res.cores[2].isolation.evidence
+    assert "reads high" in res.cores[2].isolation.evidence
     assert res.metrics["m1"]["detections_s"] == res.metrics["m2"]["detections_s"] == []
     t, k_hat = res.recorder.times, res.recorder.series("m3", "k_hat")
     frozen = k_hat[t > m["detections_s"][0] + 0.01]
