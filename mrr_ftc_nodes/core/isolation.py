@@ -615,7 +615,9 @@ class FaultIsolator:
         if any(h[2] > rest for h in hist) and any(h[2] < -rest for h in hist):
             # a velocity reversal in the window: only the one-way motion before it is
             # looked at (the docstring: stiction's break-away, not a step)
-            span = next(i for i, h in enumerate(hist) if abs(h[2]) < moving) - 1
+            v_first = hist[0][2]
+            span = next(i for i, h in enumerate(hist)
+                        if abs(h[2]) < moving or h[2] * v_first <= 0.0) - 1
             if span < 1:
                 self.evidence = ("a velocity reversal in the window, no one-way motion "
                                  "before it: no jump there is evidence")

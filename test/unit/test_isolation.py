@@ -1,5 +1,6 @@
 """Sensor faults in the physics and scenario events, and their isolation by the module."""
 import copy
+import math
 
 import numpy as np
 import pytest
@@ -322,9 +323,43 @@ def test_an_encoder_frozen_just_after_a_reversal_is_named_at_the_residual_detect
     assert res.metrics["m2"]["detections_s"] == res.metrics["m3"]["detections_s"] == []
 
 
+def test_a_jump_during_a_reversals_break_away_is_no_onset_evidence():
+    """A detection whose window holds a velocity reversal looks only at the one-way motion
+    before it. Here the joint reverses and breaks away, speeding up by less than half per
+    sample (no stick transition by the speed rule), and the reading swings by 30 during the
+    break-away with the torque balance by exactly its share (the command chosen so): ratio
+    1, which read as a sensor step before."""
+    iso = runner.build_cores(sec5([], 0.1))[0].isolation
+    n, dt = iso.nominal, 1e-3
+    kappa = n.sensor_gain / n.gear_ratio
+    speeds = [0.5] * 20 + [0.004, -0.003] + [-0.004 * 1.4 ** i for i in range(8)]
+    q, v0, tau = 0.0, speeds[0], 10.0
+    for k, v in enumerate(speeds):
+        if k == 26:
+            tau += 30.0                  # the link swings as the joint breaks away
+        d = 0.0 if k < 26 else -kappa * 30.0
+        s = (v > 0.0) - (v < 0.0)
+        command = (d + n.rotor_inertia * n.gear_ratio * (v - v0) / dt + n.viscous * v
+                   + (n.coulomb + n.static * math.exp(-n.stribeck * v * v)) * s
+                   + (n.sensor_gain * tau + n.sensor_offset) / n.gear_ratio)
+        q += v * dt
+        iso.observe(dt, q, v, tau + 1e-3 * (k % 3), command, v, judge=False)
+        v0 = v
+    assert iso.classify() == "actuator"
+    assert abs(float(iso.evidence.split()[3])) < 0.01     # the noise before the reversal
+    # a reversal between two samples, none slower than moving_velocity: the look-back ends
+    # at the sign change
+    iso = runner.build_cores(sec5([], 0.1))[0].isolation
+    q = 0.0
+    for k, v in enumerate([0.5] * 20 + [-0.5] * 10):
+        q += v * dt
+        iso.observe(dt, q, v, 10.0 + 1e-3 * (k % 3), 0.0, v, judge=False)
+    assert iso.classify() in ("actuator", "unknown", "torque_sensor")
+
+
 def test_a_k_hat_above_one_names_the_torque_sensor_once_the_estimate_settled():
     """An actuator delivers at most its command (K_tau <= 1): an estimate above k_above
-    (1.1) is a sensor reading low. Not before K_SETTLE_S of armed time (the estimate's start
+    (1.1) is a sensor reading high. Not before K_SETTLE_S of armed time (the estimate's start
     transient), not from an estimate at or below the bound, not while not judged."""
     def first_found(k_hat_at, judge=True, samples=3000):
         iso = runner.build_cores(sec5([], 0.1))[0].isolation
