@@ -14,11 +14,17 @@ from mrr_sim_bridge.scenario_files import resolve_config
 ONSET = 1.5
 
 
-def sec5(events, duration=2.0):
-    raw = scenario.load_raw(resolve_config("paper_sec5"))
-    raw = copy.deepcopy(raw)
+def shipped(name, events, duration, seed=None):
+    """The shipped scenario ``name`` with these events and duration (and noise seed)."""
+    raw = copy.deepcopy(scenario.load_raw(resolve_config(name)))
     raw["duration"], raw["events"] = duration, events
+    if seed is not None:
+        raw["seed"] = seed
     return scenario.from_dict(raw)
+
+
+def sec5(events, duration=2.0, seed=None):
+    return shipped("paper_sec5", events, duration, seed)
 
 
 @pytest.mark.parametrize(("event", "message"), [
@@ -86,10 +92,8 @@ def test_each_fault_is_detected_and_named(event, module, expected):
             "k_hat_valid"] == "false"
 
 
-def sec6(events, duration):
-    raw = copy.deepcopy(scenario.load_raw(resolve_config("paper_sec6")))
-    raw["duration"], raw["events"] = duration, events
-    return scenario.from_dict(raw)
+def sec6(events, duration, seed=None):
+    return shipped("paper_sec6", events, duration, seed)
 
 
 @pytest.mark.parametrize(("onset", "event"), [
@@ -133,10 +137,8 @@ def test_a_fault_as_the_joint_comes_to_rest_is_named_actuator(onset, severity, s
     joint comes to rest (stiction holds the link); the return is the larger jump, and taken
     as the onset it read as a sensor step (ratio 1.14 and 1.27: torque_sensor). The onset
     jump is not taken at a stick transition."""
-    raw = copy.deepcopy(scenario.load_raw(resolve_config("paper_sec6")))
-    raw["seed"], raw["duration"] = seed, onset + 0.5
-    raw["events"] = [{"t": onset, "module": "m1", "actuator_effectiveness": severity}]
-    m = runner.run(scenario.from_dict(raw), plots=False).metrics["m1"]
+    event = {"t": onset, "module": "m1", "actuator_effectiveness": severity}
+    m = runner.run(sec6([event], onset + 0.5, seed), plots=False).metrics["m1"]
     assert len(m["detections_s"]) == 1 and m["detections_s"][0] - onset <= 0.015
     assert m["detection_classes"] == ["actuator"]
 
@@ -150,10 +152,8 @@ def test_a_mild_fault_flagged_at_a_velocity_reversal_is_named_actuator(onset, mo
     N m in two samples at rest, then by -19 and -25 as it sped up by less than half per
     sample): ratio 0.82, 1.02 and 1.25 against the balance, named torque_sensor. Only the
     one-way motion before a reversal in the window is looked at."""
-    raw = copy.deepcopy(scenario.load_raw(resolve_config("paper_sec5")))
-    raw["seed"], raw["duration"] = seed, 8.6
-    raw["events"] = [{"t": onset, "module": module, "actuator_effectiveness": 0.8}]
-    m = runner.run(scenario.from_dict(raw), plots=False).metrics[module]
+    event = {"t": onset, "module": module, "actuator_effectiveness": 0.8}
+    m = runner.run(sec5([event], 8.6, seed), plots=False).metrics[module]
     assert len(m["detections_s"]) == 1 and 8.38 <= m["detections_s"][0] <= 8.4
     assert m["detection_classes"] == ["actuator"]
 
@@ -176,10 +176,8 @@ def test_a_sensor_offset_after_a_reversals_transient_is_found_on_the_robust_bala
     torque balance moves by 1.72 N m, below 6 sigma of the step statistic as a plain average
     learned it (1.97 N m, swollen by the post-reversal transients' tails), above 6 sigma of
     its robust estimate. Found after the step window and named; nobody else flagged."""
-    raw = copy.deepcopy(scenario.load_raw(resolve_config("paper_sec5")))
-    raw["seed"], raw["duration"] = 6751, 7.05
-    raw["events"] = [{"t": 6.751, "module": "m1", "torque_sensor_offset": 17.0}]
-    res = runner.run(scenario.from_dict(raw), plots=False)
+    event = {"t": 6.751, "module": "m1", "torque_sensor_offset": 17.0}
+    res = runner.run(sec5([event], 7.05, 6751), plots=False)
     m = res.metrics["m1"]
     assert len(m["detections_s"]) == 1 and m["detections_s"][0] - 6.751 <= 0.06
     assert m["detection_classes"] == ["torque_sensor"]
@@ -192,10 +190,8 @@ def test_a_section_vi_offset_below_one_samples_jump_is_found_as_a_fitted_level_s
     inside a control period), each increment below 6 sigma of the reading's second
     difference. A line with a level step fitted across the step window finds it; the
     torque balance moves by its share and the step is named."""
-    raw = copy.deepcopy(scenario.load_raw(resolve_config("paper_sec6")))
-    raw["seed"], raw["duration"] = 50078, 6.3
-    raw["events"] = [{"t": 6.041, "module": "m1", "torque_sensor_offset": 0.587}]
-    res = runner.run(scenario.from_dict(raw), plots=False)
+    event = {"t": 6.041, "module": "m1", "torque_sensor_offset": 0.587}
+    res = runner.run(sec6([event], 6.3, 50078), plots=False)
     m = res.metrics["m1"]
     assert len(m["detections_s"]) == 1 and m["detections_s"][0] - 6.041 <= 0.06
     assert m["detection_classes"] == ["torque_sensor"]
