@@ -270,6 +270,17 @@ class LineStepFit:
         return a + self._ref, b, c, max(rss, 0.0)
 
 
+def _robust_update(var: float, x2: float, w: float) -> tuple[float, bool]:
+    """One robust EWMA step of a variance ``var`` by the squared sample ``x2`` at weight
+    ``w``: a sample beyond ``NOISE_SIGMAS`` standard deviations counts capped at that bound
+    and at ``NOISE_LARGE_WEIGHT`` of the weight, so a burst or a stiction transient is
+    learned only slowly. Returns the new variance and whether the sample was large."""
+    bound = NOISE_SIGMAS ** 2 * var
+    if x2 > bound:
+        return var + NOISE_LARGE_WEIGHT * w * (bound - var), True
+    return var + w * (x2 - var), False
+
+
 def _stick_transition(v0: float, v1: float, rest: float) -> bool:
     """Whether the joint came to rest, broke free or reversed between two samples of its
     velocity: stiction then jolts the link torque, a jump of the sensor that is neither a
@@ -535,9 +546,8 @@ class FaultIsolator:
 
     def _change_noise(self, change: float) -> tuple[float, float]:
         """Feed the step statistic of this sample; return its fault-free std learned from
-        the samples older than the window, plain and robust (a value beyond 6 sigma counts
-        capped and at a tenth of the weight, as in :meth:`_learn_quiet`); NaN until
-        ``MIN_CHANGES`` were learned."""
+        the samples older than the window, plain and robust (:func:`_robust_update`, as the
+        increment noise); NaN until ``MIN_CHANGES`` were learned."""
         pending = self._pending
         pending.append((self._sample, change))
         oldest = self._sample - self._ns - 1
@@ -549,10 +559,8 @@ class FaultIsolator:
             var = 0.0 if self._fed == 1 else self._var_change
             self._var_change = var + w * (c2 - var)
             var = 0.0 if self._fed == 1 else self._var_change_robust
-            bound = NOISE_SIGMAS ** 2 * var
-            if self._fed > MIN_CHANGES and c2 > bound:
-                c2, w = bound, NOISE_LARGE_WEIGHT * w
-            self._var_change_robust = var + w * (c2 - var)
+            self._var_change_robust = (_robust_update(var, c2, w)[0] if self._fed > MIN_CHANGES
+                                       else var + w * (c2 - var))
         if self._fed < MIN_CHANGES:
             return math.nan, math.nan
         return math.sqrt(self._var_change), math.sqrt(self._var_change_robust)
@@ -568,18 +576,13 @@ class FaultIsolator:
             var = 0.0 if self._fed_quiet == 1 else self._var_quiet
             self._var_quiet = var + (dj2 - var) / self._fed_quiet
             return
-        bound = NOISE_SIGMAS ** 2 * self._var_quiet
-        large = dj2 > bound
+        self._var_quiet, large = _robust_update(self._var_quiet, dj2, self._ewma)
         if self._noise_on:
             window = self._large
             if len(window) == window.maxlen:
                 self._n_large -= window[0]
             window.append(large)
             self._n_large += large
-        if large:
-            self._var_quiet += NOISE_LARGE_WEIGHT * self._ewma * (bound - self._var_quiet)
-        else:
-            self._var_quiet += self._ewma * (dj2 - self._var_quiet)
 
     def _clear_steps(self) -> None:
         self._steps.clear()
