@@ -59,6 +59,7 @@ from mrr_sim_bridge.tools import (
     param_client,
     recorder_node,
     ros_graph,
+    teardown,
     topic_hz,
     up,
 )
@@ -182,16 +183,18 @@ def bridge_parameters_text() -> str:
 def _with_node(fn):
     rclpy.init()
     node = Node(f"mrr_cli_{os.getpid()}")
+    code = 2         # an exception that escapes: main() reports a ConfigError with status 2
     try:
-        return fn(node)
+        code = fn(node)
     except (LookupError, TimeoutError) as exc:
         print(f"mrr: error: {exc}", file=sys.stderr)
-        return 1
+        code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
+        code = 0
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        sys.stdout.flush()          # the answer is out before the teardown, which may hang
+        teardown.bounded(code, node.destroy_node, rclpy.try_shutdown)
+    return code
 
 
 def cmd_topic(args, _ros_args) -> int:

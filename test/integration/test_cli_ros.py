@@ -40,3 +40,18 @@ def test_mrr_fault_and_payload_reach_the_running_bridge(monkeypatch):
             assert bridge.core.k_true["m1"] == 0.5
         finally:
             bridge.destroy_node()
+
+
+def test_a_cli_command_whose_ros_teardown_hangs_still_exits_with_its_answer(monkeypatch):
+    # the hang seen once in test_readme_commands.py (`mrr node info` printed its answer and
+    # never exited), forced here: rclpy's shutdown blocks for ever in the CLI process
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_for(17)))
+    script = ("import sys, threading, rclpy\n"
+              "rclpy.try_shutdown = lambda *a, **k: threading.Event().wait()\n"
+              "from mrr_sim_bridge.tools import cli\n"
+              "sys.exit(cli.main(['topic', 'list', '--wait', '0.5']))\n")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=60.0)
+    assert proc.returncode == 0, proc.stderr
+    assert "/rosout" in proc.stdout.split()          # its answer: this graph's topics
+    assert "the ROS teardown did not finish within 5 s; exiting without it" in proc.stderr
