@@ -9,6 +9,8 @@ import time
 
 import pytest
 
+from mrr_sim_bridge.tools import teardown
+
 PRELUDE = textwrap.dedent("""\
     import re, sys, threading, time
     from mrr_sim_bridge.tools import teardown
@@ -32,7 +34,7 @@ def test_a_blocked_teardown_ends_the_process_with_the_commands_status():
     assert code == 3, err
     assert out == "answer\n"
     assert "the ROS teardown did not finish within 0.5 s; exiting without it" in err
-    assert took < 0.5 + teardown_backstop()
+    assert took < 0.5 + teardown.BACKSTOP_S
 
 
 def test_a_teardown_holding_the_interpreter_lock_is_ended_by_faulthandler_with_its_traceback():
@@ -62,8 +64,3 @@ def test_a_teardown_that_returns_leaves_the_process_alone(steps):
     assert code == 0, err
     assert out == "answer\nstill here\n"
     assert err == ""
-
-
-def teardown_backstop() -> float:
-    from mrr_sim_bridge.tools import teardown
-    return teardown.BACKSTOP_S
