@@ -24,6 +24,15 @@ re-armed, the blend from the joint's state), and the first sample after the rele
 continues from the last held one. Carried by the samples themselves, the hold is seen in
 order with them whatever the transport delivers late after a partition. A sample without
 ``applied`` (the offline runner, another drive) infers nothing.
+
+Applied torque: where a sample says what was applied, that command is the observer's, the
+K_tau estimator's and the isolation's input for the period it ends (eqs. 34-38 and 6 take
+the torque the actuator was given), instead of the command this module sent last. They
+differ when a command came late (realtime mode: the bridge keeps the one before on the
+actuator) or was lost: assumed applied, it showed as a residual the size of the command's
+change (false flags in realtime runs with many late commands, and under message loss; a
+K_tau fit of 0.63-0.80 for seconds at 5 % loss). ``applied`` is the drive's set-point (what
+it was told to deliver), not the torque it delivered: an effectiveness loss stays visible.
 """
 from __future__ import annotations
 
@@ -108,6 +117,10 @@ class JointModuleCore:
         elif self._t_prev is not None and t - self._t_prev > self._max_gap:
             self.resync()                  # cut off meanwhile: a hand-over, not a period
             self.gaps += 1
+        if applied is not None:
+            # what the drive executed over the period that ended, not what we sent: a command
+            # that came late or was lost left the one before on the actuator (docstring)
+            self._tau_applied = applied
         first = self._t_prev is None
         dt = self.control_period if first else t - self._t_prev
         self._t_prev = t

@@ -3,6 +3,7 @@ command is finite and within saturation, the estimates stay in their projection 
 single bad sample neither crashes the core nor leaks NaN into later steps."""
 import math
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -125,3 +126,31 @@ def test_adaptation_holds_while_the_start_blend_is_far_from_the_trajectory():
         q_d, qdot_d, _ = traj(late + k * DT)
         core.step(late + k * DT, q_d + 0.01, qdot_d, 0.0)
     assert core.controller.theta_hat != resumed
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(sample, min_size=2, max_size=120))
+def test_a_sample_that_reports_the_core_s_own_command_changes_nothing(stream):
+    # lockstep: the drive applied exactly what the module sent (ROS lockstep == offline)
+    told, untold = (JointModuleCore(CONFIG, paper_sec5(), DT) for _ in range(2))
+    last = None
+    for k, values in enumerate(stream):
+        a = told.step(k * DT, *values, applied=last)
+        b = untold.step(k * DT, *values)
+        assert a == b
+        last = a.tau_c if a.tau_c != 0.0 else None     # 0 would say "held" (docstring)
+
+
+def test_the_torque_the_sample_says_was_applied_is_the_observers_input():
+    # a command that came late or was lost: the drive kept the one before on the actuator
+    cores = [JointModuleCore(CONFIG, paper_sec5(), DT) for _ in range(3)]
+    first = [c.step(0.0, 0.0, 0.1, 5.0).tau_c for c in cores]
+    assert first[0] == first[1] == first[2] != 0.0
+    sent, other, untold = (c.step(DT, 1e-4, 0.1, 5.0, applied=a) for c, a in
+                           zip(cores, (first[0], first[0] + 5.0, None), strict=True))
+    assert sent.residual == untold.residual          # as it sent: the same as not told
+    # 5 N m more on the actuator over one period moves the observer's estimate by about
+    # DT * 5 / M (eqs. 35-38, M = I_m gamma of the nominal model; its gains take a little
+    # of it back within the period's sub-steps)
+    m = CONFIG.nominal.rotor_inertia * CONFIG.nominal.gear_ratio
+    assert other.residual - sent.residual == pytest.approx(DT * 5.0 / m, rel=0.1)
