@@ -70,7 +70,9 @@ class EffectivenessEstimator:
         self.config = config
         self.nominal = nominal
         self.stribeck = stribeck
-        self._alpha = 1.0 - math.exp(-2.0 * math.pi * config.filter_hz * control_period)
+        self._rate = 2.0 * math.pi * config.filter_hz        # the filter's pole [1/s]
+        self._period = control_period
+        self._alpha = 1.0 - math.exp(-self._rate * control_period)
         self._every = max(1, round(1.0 / (config.update_rate * control_period)))
         self._lambda = math.exp(-self._every * control_period / config.forgetting_time)
         m = nominal.rotor_inertia * nominal.gear_ratio
@@ -134,7 +136,11 @@ class EffectivenessEstimator:
             self._filt = list(raw)
             self._prev_qdot_f = qdot
             return self.k_hat
-        a = self._alpha
+        # the filter's step over the time that passed: a lost sample leaves a gap of two
+        # periods, and a one-period step then made the filtered velocity's derivative half
+        # what it was (the inertia term of the fit wrong at every gap; 5 % of the samples
+        # lost read K_tau 0.70-0.79 for seconds on a healthy Section V)
+        a = self._alpha if abs(dt - self._period) <= 1e-9 else 1.0 - math.exp(-self._rate * dt)
         for i in range(5):
             f[i] += a * (raw[i] - f[i])
         qddot_f = (f[1] - self._prev_qdot_f) / dt

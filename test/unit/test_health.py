@@ -12,7 +12,11 @@ from test.unit.single_joint import SingleJoint
 DT = 0.001
 
 
-def closed_loop(seconds, fault_at, k_after, restart_on_fault=True, gravity_load=100.0):
+def closed_loop(seconds, fault_at, k_after, restart_on_fault=True, gravity_load=100.0,
+                lost_every=0):
+    """The estimator on a controlled single joint; with ``lost_every`` every that many-th
+    sample is lost: neither the controller nor the estimator sees it (the command is held
+    over two periods, the next update's dt is two periods)."""
     plant = SingleJoint(gravity_load=gravity_load)
     nominal = NominalModel()
     ctrl = AdaptiveController(ControllerConfig(), nominal)
@@ -20,13 +24,19 @@ def closed_loop(seconds, fault_at, k_after, restart_on_fault=True, gravity_load=
     traj = paper_sec5()
     tau_applied = 0.0
     history = []
+    dt = DT
     for k in range(int(seconds / DT)):
         t = k * DT
         if t >= fault_at and plant.k_tau != k_after:
             plant.k_tau = k_after
             if restart_on_fault:
                 est.restart()
-        k_hat = est.update(DT, plant.qdot, plant.tau_j, tau_applied)
+        if lost_every and k % lost_every == lost_every - 1:
+            plant.advance(tau_applied, DT)                  # the command held
+            dt += DT
+            continue
+        k_hat = est.update(dt, plant.qdot, plant.tau_j, tau_applied)
+        dt = DT
         history.append((t, k_hat, plant.k_tau))
         out = ctrl.update(DT, plant.q, plant.qdot, plant.tau_j, *traj(t))
         tau_applied = out.tau_c
@@ -42,6 +52,12 @@ def test_estimates_effectiveness_before_and_after_a_fault():
     history = closed_loop(16.0, fault_at=8.0, k_after=0.4)
     assert worst_error(history, 3.0, 8.0) < 0.05
     assert worst_error(history, 10.0, 16.0) < 0.05     # within 2 s of the change
+
+
+def test_lost_samples_do_not_bias_the_estimate():
+    # one sample in 20 lost (5 %): the filters step over the two periods that passed
+    history = closed_loop(8.0, fault_at=99.0, k_after=1.0, lost_every=20)
+    assert worst_error(history, 3.0, 8.0) < 0.05
 
 
 def test_pure_inertia_load_leaves_k_tau_to_the_prior():
