@@ -42,3 +42,16 @@ def test_five_percent_loss_keeps_tracking_bounded_and_raises_no_false_fault(loss
                                 strict=True):
             assert lat is not None and lat <= lat_ref + 0.010
     assert lossy.metrics["m2"]["detections_s"] == []
+
+
+def test_self_commissioned_modules_raise_no_false_flag_under_five_percent_loss():
+    # threshold: auto, the default. Before the K_tau estimator's filters stepped over the
+    # time a lost sample leaves, its estimate fell to about 0.65 here, below the
+    # commissioning's K_tau guard (0.7), and all three modules flagged at 1.9-2.1 s
+    lossy = run("events=[]", "thresholds_file=null", "modules.*.detector.threshold=auto",
+                "duration=12", "message_loss.seed=1",
+                *(f"message_loss.{kind}={LOSS}" for kind in ("encoder", "torque", "command")))
+    for name in ("m1", "m2", "m3"):
+        assert lossy.metrics[name]["detections_s"] == [], name
+        k_hat = lossy.recorder.series(name, "k_hat")[lossy.recorder.times > 2.0]
+        assert k_hat.min() > 0.8, name          # healthy: 0.995 / 0.953 / 0.859 without loss
