@@ -138,8 +138,8 @@ class EffectivenessEstimator:
             return self.k_hat
         # the filter's step over the time that passed: a lost sample leaves a gap of two
         # periods, and a one-period step then made the filtered velocity's derivative half
-        # what it was (the inertia term of the fit wrong at every gap; 5 % of the samples
-        # lost read K_tau 0.70-0.79 for seconds on a healthy Section V)
+        # what it was (the inertia term of the fit wrong at every gap: a healthy module's
+        # estimate fell for seconds under a few percent of lost samples; README, loss)
         a = self._alpha if abs(dt - self._period) <= 1e-9 else 1.0 - math.exp(-self._rate * dt)
         for i in range(5):
             f[i] += a * (raw[i] - f[i])

@@ -30,9 +30,9 @@ K_tau estimator's and the isolation's input for the period it ends (eqs. 34-38 a
 the torque the actuator was given), instead of the command this module sent last. They
 differ when a command came late (realtime mode: the bridge keeps the one before on the
 actuator) or was lost: assumed applied, it showed as a residual the size of the command's
-change (false flags in realtime runs with many late commands, and under message loss; a
-K_tau fit of 0.63-0.80 for seconds at 5 % loss). ``applied`` is the drive's set-point (what
-it was told to deliver), not the torque it delivered: an effectiveness loss stays visible.
+change (false flags under message loss and in realtime runs with many late commands; README,
+Failure handling). ``applied`` is the drive's set-point (what it was told to deliver), not
+the torque it delivered: an effectiveness loss stays visible.
 """
 from __future__ import annotations
 

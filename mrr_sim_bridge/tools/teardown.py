@@ -1,10 +1,10 @@
 """A bounded ROS teardown for the ``mrr`` tools: a short-lived command that has done its work
 must exit, whatever its DDS participant's deletion does.
 
-Seen once in ``test_readme_commands.py`` (one of about 80 CLI runs that session):
-``mrr node info m1`` printed its whole answer and then never exited; the test killed it after
-90 s. The answer is printed before the teardown (``destroy_node``, ``rclpy.try_shutdown``,
-which deletes the participant and joins its threads), so the hang was there.
+Seen once in ``test_readme_commands.py``: ``mrr node info m1`` printed its whole answer and
+then never exited, until the test killed it (README, Failure handling). The answer is
+printed before the teardown (``destroy_node``, ``rclpy.try_shutdown``, which deletes the
+participant and joins its threads), so the hang was there.
 
 :func:`bounded` runs the teardown steps under two watchdogs:
 
