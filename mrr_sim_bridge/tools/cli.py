@@ -192,8 +192,7 @@ def _with_node(fn):
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
-        sys.stdout.flush()          # the answer is out before the teardown, which may hang
-        teardown.bounded(code, node.destroy_node, rclpy.try_shutdown)
+        teardown.bounded(code, node.destroy_node, rclpy.try_shutdown)   # it may hang
     return code
 
 

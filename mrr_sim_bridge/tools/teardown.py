@@ -32,12 +32,14 @@ BACKSTOP_S = 3.0    # the faulthandler watchdog this much later [s]
 
 def bounded(code: int, *steps: Callable[[], object], seconds: float = TEARDOWN_S) -> None:
     """Run ``steps`` in order; if they have not all returned within ``seconds``, end the
-    process with status ``code`` (see the module docstring)."""
+    process with status ``code`` (see the module docstring). What the command printed is
+    flushed first: neither watchdog's exit flushes Python's buffers."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+
     def give_up() -> None:
         print(f"mrr: the ROS teardown did not finish within {seconds:g} s; exiting without "
-              "it", file=sys.stderr)
-        sys.stdout.flush()
-        sys.stderr.flush()
+              "it", file=sys.stderr, flush=True)
         os._exit(code)
 
     timer = threading.Timer(seconds, give_up)
