@@ -44,6 +44,32 @@ can be wildly off along the weak direction (seen: K_tau estimate 0 for two secon
 Section V joint-3 fault with forgetting alone). Forgetting still tracks slow drifts and any
 change the detector misses.
 
+**Two readings of one fit.** The prior's centre is the nominal model, and a module placed in
+a chain its data sheet does not describe (friction, the rotor coupling of eq. 7 that
+correlates with its own motion) reads a healthy actuator low, by the share of the mismatch
+that lies along the command's direction (the tip of the 2-module chain 0.85), and a fault
+lower still. Self-commissioning (``detector.threshold: auto``) assumes a healthy actuator
+for its thresholds; half-way through its window :meth:`EffectivenessEstimator.
+recentre_on_healthy` also takes the fit with :math:`K_\tau = 1` as a second prior centre
+for every other parameter (at most ``RECENTRE_CLIP`` prior standard deviations from the
+nominal one). Both centres weigh the same data, so the second reading is one more solve of
+the same normal equations with the prior's term moved,
+:math:`I^{-1}(v + R(p_c - p_0))`:
+
+* :attr:`EffectivenessEstimator.k_hat`, the reported :math:`\hat K_\tau` (status, metrics,
+  state), is the re-centred reading: the weak directions of the fit resolve toward the
+  module's own healthy data instead of the data sheet;
+* :attr:`EffectivenessEstimator.detection_k_hat`, the nominal-centred reading, is what the
+  detector's K_tau channel, its commissioning guard and the isolation judge, so their
+  thresholds and rules keep what was measured on them. Judged on the re-centred reading
+  (README, Thresholds), a Section V base going limp moved the middle module's estimate by
+  0.10 at 200 Hz, onto a threshold 0.1 below its healthy reading, and a step of 0.12
+  instead delayed Section V's mild faults (up to 1.8 s at 200 Hz, against 0.2 s).
+
+Before re-centring (a calibrated module never re-centres, nor one that raised a flag before
+its window's half) the two readings are the same. What re-centring cannot remove: a change
+of the neighbours' motion (a braked base) still moves the coupling the fit absorbed.
+
 Limit, said plainly: :math:`K_\tau` and the torque-sensor gain enter the equation almost
 alike, so a sensor-gain error of a few percent biases :math:`\hat K_\tau` by about as much.
 """
@@ -60,6 +86,9 @@ from mrr_ftc_nodes.core.params import HealthConfig, NominalModel
 # module's estimate drifted back toward its prior after a mild fault and its K_tau channel
 # flagged the fault much later (README, Limits).
 STICK_HOLD_TIME_CONSTANTS = 2.0
+# How far recentre_on_healthy may move a parameter's prior centre from the nominal model, in
+# that parameter's prior standard deviations.
+RECENTRE_CLIP = 3.0
 
 
 class EffectivenessEstimator:
@@ -81,7 +110,10 @@ class EffectivenessEstimator:
         self._prior = np.diag((config.equation_noise / sigma) ** 2)
         self._info = self._prior.copy()           # sum of weighted phi phi^T, plus R
         self._vec = self._prior @ self._p0        # sum of weighted phi y, plus R p0
-        self.p = self._p0.copy()
+        self.p = self._p0.copy()                  # the fit around the nominal model
+        self.centre = self._p0.copy()             # the re-centred prior (recentre_on_healthy)
+        self._shift = np.zeros(6)                 # R (centre - p0)
+        self.p_reported = self.p.copy()           # the fit around the re-centred prior
         self._filt: list[float] | None = None     # [tau_c, qdot, sign, exp*sign, load]
         self._prev_qdot_f = 0.0
         self._count = 0
@@ -97,6 +129,27 @@ class EffectivenessEstimator:
         self._vec = self._prior @ self._p0
         self._holdoff = self._holdoff_samples
 
+    def recentre_on_healthy(self) -> None:
+        r"""Take the fit with :math:`K_\tau = 1` as the reported reading's prior centre of
+        every other parameter (module docstring): the Gaussian posterior's mean of
+        :math:`p_{2..6}` given :math:`p_1 = 1`,
+        :math:`\hat p_r - I_{rr}^{-1} I_{r1} (1 - \hat p_1)` with :math:`I` the
+        information matrix, each at most ``RECENTRE_CLIP`` prior standard deviations from
+        the nominal model, so a window with little excitation cannot put it anywhere."""
+        p = np.linalg.solve(self._info, self._vec)
+        rest = slice(1, 6)
+        conditional = p[rest] - np.linalg.solve(
+            self._info[rest, rest], self._info[rest, 0]) * (1.0 - p[0])
+        reach = RECENTRE_CLIP * self.config.equation_noise / np.sqrt(np.diag(self._prior))
+        centre = self._p0.copy()
+        centre[rest] += np.clip(conditional - centre[rest], -reach[rest], reach[rest])
+        self._set_centre(centre)
+
+    def _set_centre(self, centre: np.ndarray) -> None:
+        self.centre = centre
+        self._shift = self._prior @ (centre - self._p0)
+        self.p_reported = np.linalg.solve(self._info, self._vec + self._shift)
+
     def restart_filters(self) -> None:
         """Keep the fit, restart the signal filters from the next sample (with hold-off)."""
         self._filt = None
@@ -104,22 +157,34 @@ class EffectivenessEstimator:
 
     def state(self) -> dict:
         """What a restarted module needs to resume: the fit (not the filter memory)."""
-        return {"p": self.p.tolist(), "info": self._info.tolist(), "vec": self._vec.tolist()}
+        return {"p": self.p.tolist(), "info": self._info.tolist(), "vec": self._vec.tolist(),
+                "centre": self.centre.tolist()}
 
     def load_state(self, state: dict) -> None:
-        """Resume a fit saved by :meth:`state`; the filters start afresh (with hold-off)."""
+        """Resume a fit saved by :meth:`state`; the filters start afresh (with hold-off).
+        A state without ``centre`` (saved before the reported reading could be re-centred)
+        reports the nominal-centred fit."""
         p, info, vec = (np.array(state[k], dtype=float) for k in ("p", "info", "vec"))
-        if p.shape != (6,) or info.shape != (6, 6) or vec.shape != (6,) or not (
-                np.all(np.isfinite(p)) and np.all(np.isfinite(info))
-                and np.all(np.isfinite(vec))):
-            raise ValueError("health state: expected finite p[6], info[6][6], vec[6]")
+        centre = np.array(state.get("centre", self._p0), dtype=float)
+        if p.shape != (6,) or info.shape != (6, 6) or vec.shape != (6,) \
+                or centre.shape != (6,) \
+                or not all(np.all(np.isfinite(x)) for x in (p, info, vec, centre)):
+            raise ValueError(
+                "health state: expected finite p[6], info[6][6], vec[6], centre[6]")
         self.p, self._info, self._vec = p, info, vec
+        self._set_centre(centre)
 
     @property
     def k_hat(self) -> float:
-        """Current estimate of K_tau, clipped to the physical range [0, 1.5]."""
-        k = float(self.p[0])
-        return 0.0 if k < 0.0 else 1.5 if k > 1.5 else k
+        """The reported estimate of K_tau (re-centred once commissioned), clipped to the
+        physical range [0, 1.5]."""
+        return _clipped(float(self.p_reported[0]))
+
+    @property
+    def detection_k_hat(self) -> float:
+        """The nominal-centred estimate of K_tau, which the detector and the isolation
+        judge (module docstring), clipped like :attr:`k_hat`."""
+        return _clipped(float(self.p[0]))
 
     def update(self, dt: float, qdot: float, tau_s: float, tau_c_applied: float) -> float:
         """Feed one sample (the command applied over the period that ended now)."""
@@ -156,5 +221,14 @@ class EffectivenessEstimator:
         lam = self._lambda
         self._info = lam * self._info + np.outer(phi, phi) + (1.0 - lam) * self._prior
         self._vec = lam * self._vec + phi * f[4] + (1.0 - lam) * (self._prior @ self._p0)
-        self.p = np.linalg.solve(self._info, self._vec)
+        if self._shift.any():       # both readings from one factorisation
+            both = np.linalg.solve(self._info, np.column_stack(
+                (self._vec, self._vec + self._shift)))
+            self.p, self.p_reported = both[:, 0], both[:, 1]
+        else:
+            self.p = self.p_reported = np.linalg.solve(self._info, self._vec)
         return self.k_hat
+
+
+def _clipped(k: float) -> float:
+    return 0.0 if k < 0.0 else 1.5 if k > 1.5 else k

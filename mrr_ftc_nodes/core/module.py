@@ -101,6 +101,7 @@ class JointModuleCore:
         self._handing_over = False     # the start blend is still far from q_d
         self.held = False              # the last sample said our command was not applied
         self._last_command = 0.0       # the last step's tau_c (not reset by resync)
+        self._health_recentred = False  # in this commissioning window
 
     def step(self, t: float, q: float, qdot: float, tau_s: float,
              applied: float | None = None) -> ModuleOutput:
@@ -130,7 +131,8 @@ class JointModuleCore:
         # K_tau is evidence only while the flag is down: a detection restarts its fit
         sensor_now = self.isolation.observe(dt, q, qdot, tau_s, self._tau_applied, qdot_d,
                                             judge=self.detector.armed,
-                                            k_hat=1.0 if self._fault else self.health.k_hat)
+                                            k_hat=(1.0 if self._fault
+                                                   else self.health.detection_k_hat))
         if first:
             self._start_blend(t, q - q_d, qdot - qdot_d)
         adapt = True
@@ -141,7 +143,8 @@ class JointModuleCore:
         if self._handing_over:
             self.detector.rearm()          # armed arm_delay after the hand-over, not during
         self._handing_over = not adapt
-        self.detector.update(t, residual, qdot, q - q_d, self.health.k_hat)
+        self.detector.update(t, residual, qdot, q - q_d, self.health.detection_k_hat)
+        self._recentre_health_when_due()
         rising = self._update_flag(t, sensor_now)     # K_tau restarted or frozen by class
         k_hat = self._update_health(dt, qdot, tau_s)
         out = self.controller.update(self.control_period, q, qdot, tau_s, q_d, qdot_d, qddot_d,
@@ -204,6 +207,22 @@ class JointModuleCore:
                 self.health.load_state(self._health_saved[0])
         else:
             self.health.restart()
+
+    def _recentre_health_when_due(self) -> None:
+        """Self-commissioning calibrates the reported K_tau too: half-way through the window
+        the estimator's reported reading is re-centred on its fit with K_tau = 1 (core/
+        health.py), the assumption commissioning makes of the actuator anyway; the detector
+        keeps judging the nominal-centred reading. Only on a module that has raised no flag
+        since it started: after one, the healthy assumption is not safe."""
+        learner = self.detector.learner
+        if learner is None:
+            return
+        due = learner.motion_time >= 0.5 * learner.duration
+        if not due:
+            self._health_recentred = False      # a restarted window: due again
+        elif not (self._health_recentred or self._fault or self.isolation.detections):
+            self.health.recentre_on_healthy()
+            self._health_recentred = True
 
     def _update_health(self, dt: float, qdot: float, tau_s: float) -> float:
         if self.sensor_suspect:

@@ -59,6 +59,23 @@ def test_fault_during_commissioning_is_flagged_by_k_hat_and_commissioning_restar
     assert not cores[0].detector.commissioning
 
 
+def test_commissioning_recentres_k_hat_so_a_chain_module_reads_its_actuator_true():
+    """The tip of a 2-module chain, whose nominal friction is far from its plant's, read a
+    healthy actuator at 0.85 and a K_tau = 0.8 fault at 0.68 before commissioning re-centred
+    the estimator's prior on its healthy fit (core/module.py)."""
+    onset = 10.3
+    raw = chain_raw(2, duration=onset + 5.5, seed=5)
+    raw["events"] = [{"t": onset, "module": "m2", "actuator_effectiveness": 0.8}]
+    result = runner.run(scenario.from_dict(raw), plots=False)
+    rec = result.recorder
+    t, k_hat = rec.t[:rec.size], rec.series("m2", "k_hat")
+    before = k_hat[(t > onset - 2.0) & (t < onset)]
+    assert abs(before - 1.0).max() < 0.05
+    assert abs(k_hat[t >= onset + 5.0][0] - 0.8) < 0.05
+    assert result.metrics["m2"]["detections_s"], "the mild fault was not detected"
+    assert result.metrics["m1"]["detections_s"] == []
+
+
 @pytest.mark.parametrize("payload", [1.0, 4.0], ids=["1-kg", "4-kg"])
 def test_six_module_chain_at_200_hz_holds_with_gains_chosen_by_rate(payload):
     # with the paper's lambda = 100 1/s (lambda dt = 0.5) this chain breaks into a saturated

@@ -1,8 +1,12 @@
 """K_tau estimator: converges on a closed loop, follows a fault after restart, stays bounded,
-ignores a stuck joint."""
+ignores a stuck joint, reads true once re-centred on a healthy fit."""
 import dataclasses
 import math
 
+import numpy as np
+import pytest
+
+from mrr_ftc_nodes.core import health
 from mrr_ftc_nodes.core.controller import AdaptiveController
 from mrr_ftc_nodes.core.health import EffectivenessEstimator
 from mrr_ftc_nodes.core.params import ControllerConfig, HealthConfig, NominalModel
@@ -13,11 +17,13 @@ DT = 0.001
 
 
 def closed_loop(seconds, fault_at, k_after, restart_on_fault=True, gravity_load=100.0,
-                lost_every=0):
+                lost_every=0, plant_coulomb=1.0, recentre_at=None, readings=False):
     """The estimator on a controlled single joint; with ``lost_every`` every that many-th
     sample is lost: neither the controller nor the estimator sees it (the command is held
-    over two periods, the next update's dt is two periods)."""
-    plant = SingleJoint(gravity_load=gravity_load)
+    over two periods, the next update's dt is two periods). ``recentre_at``: the time at
+    which the reported reading is re-centred on the healthy fit (as self-commissioning
+    does); ``readings``: the detector's reading too, as a fourth column."""
+    plant = SingleJoint(gravity_load=gravity_load, coulomb=plant_coulomb)
     nominal = NominalModel()
     ctrl = AdaptiveController(ControllerConfig(), nominal)
     est = EffectivenessEstimator(HealthConfig(), nominal, 100.0, DT)
@@ -35,9 +41,13 @@ def closed_loop(seconds, fault_at, k_after, restart_on_fault=True, gravity_load=
             plant.advance(tau_applied, DT)                  # the command held
             dt += DT
             continue
+        if recentre_at is not None and t >= recentre_at:
+            est.recentre_on_healthy()
+            recentre_at = None
         k_hat = est.update(dt, plant.qdot, plant.tau_j, tau_applied)
         dt = DT
-        history.append((t, k_hat, plant.k_tau))
+        history.append((t, k_hat, plant.k_tau, est.detection_k_hat) if readings
+                       else (t, k_hat, plant.k_tau))
         out = ctrl.update(DT, plant.q, plant.qdot, plant.tau_j, *traj(t))
         tau_applied = out.tau_c
         plant.advance(out.tau_c, DT)
@@ -58,6 +68,49 @@ def test_lost_samples_do_not_bias_the_estimate():
     # one sample in 20 lost (5 %): the filters step over the two periods that passed
     history = closed_loop(8.0, fault_at=99.0, k_after=1.0, lost_every=20)
     assert worst_error(history, 3.0, 8.0) < 0.05
+
+
+def test_a_friction_the_nominal_model_misses_biases_the_estimate_until_recentred():
+    """A weak link load and three times the nominal Coulomb friction (a module in a chain
+    its data sheet does not describe): the healthy estimate reads low, and a K_tau = 0.8
+    fault lower still. Its reported reading re-centred on the healthy fit at 4 s, both read
+    true."""
+    kwargs = dict(fault_at=8.0, k_after=0.8, gravity_load=5.0, plant_coulomb=3.0)
+    biased = closed_loop(16.0, **kwargs)
+    assert worst_error(biased, 5.0, 8.0) > 0.15 and worst_error(biased, 13.0, 16.0) > 0.1
+    recentred = closed_loop(16.0, recentre_at=4.0, **kwargs)
+    assert worst_error(recentred, 5.0, 8.0) < 0.02
+    assert worst_error(recentred, 13.0, 16.0) < 0.01
+
+
+def test_recentring_moves_only_the_reported_reading_at_most_its_clip_and_is_resumed():
+    nominal = NominalModel()
+    est = EffectivenessEstimator(HealthConfig(), nominal, 100.0, DT)
+    est._info[0, 0] += 1e6          # data that say K_tau = 0.5 with a 100 N m offset
+    est._vec = est._info @ (est._p0 + np.array([-0.5, 0, 0, 0, 0, 100.0]))
+    est.p = np.linalg.solve(est._info, est._vec)
+    before = est.p.copy()
+    est.recentre_on_healthy()
+    c_std = HealthConfig().equation_noise / math.sqrt(est._prior[5, 5])
+    assert est.centre[5] == pytest.approx(health.RECENTRE_CLIP * c_std)
+    assert est.centre[0] == 1.0
+    assert est.p.tolist() == before.tolist()            # the detector's reading unmoved
+    assert est.detection_k_hat == pytest.approx(0.5)
+    resumed = EffectivenessEstimator(HealthConfig(), nominal, 100.0, DT)
+    resumed.load_state(est.state())
+    assert resumed.k_hat == est.k_hat and resumed.detection_k_hat == est.detection_k_hat
+    resumed.restart()
+    resumed.update(DT, 0.5, 1.0, 1.0)      # a restart keeps the re-centred prior
+    assert resumed.centre.tolist() == est.centre.tolist()
+    old = {k: v for k, v in est.state().items() if k != "centre"}   # saved before centre
+    resumed.load_state(old)
+    assert resumed.k_hat == resumed.detection_k_hat
+
+
+def test_the_two_readings_are_one_before_recentring():
+    history = closed_loop(6.0, fault_at=3.0, k_after=0.6, gravity_load=5.0, plant_coulomb=3.0,
+                          readings=True)
+    assert all(k == d for _, k, _, d in history)
 
 
 def test_pure_inertia_load_leaves_k_tau_to_the_prior():
