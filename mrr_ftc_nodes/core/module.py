@@ -310,6 +310,9 @@ class JointModuleCore:
         return st.Status(level, message, {
             "residual": f"{self._residual:.6g}", "threshold": f"{self.detector.threshold:.6g}",
             "k_hat": f"{self.health.k_hat:.4f}", "state": state,
+            # what the detector's K_tau channel judges, and against what (core/health.py)
+            "k_hat_detector": f"{self.health.detection_k_hat:.4f}",
+            "k_threshold": f"{self.detector.k_threshold:.4f}",
             "k_hat_valid": "false" if self.sensor_suspect else "true",
             "fault_class": self.fault_class or "none",
             "fault_evidence": self.isolation.evidence if self._fault else "",

@@ -29,7 +29,8 @@ def test_waiting_then_tracking_with_its_values():
     s = c.status()
     assert (s.level, s.message, s.values["state"]) == (st.OK, "tracking", "ok")
     assert set(s.values) == {"residual", "threshold", "k_hat", "state", "samples", "rejected",
-                            "gaps", "k_hat_valid", "fault_class", "fault_evidence"}
+                            "gaps", "k_hat_valid", "fault_class", "fault_evidence",
+                            "k_hat_detector", "k_threshold"}
     assert s.values["threshold"] == "0.01" and s.values["samples"] == "1"
 
 
