@@ -52,8 +52,8 @@ lower still. Self-commissioning (``detector.threshold: auto``) assumes a healthy
 for its thresholds; half-way through its window :meth:`EffectivenessEstimator.
 recentre_on_healthy` also takes the fit with :math:`K_\tau = 1` as a second prior centre
 for every other parameter (at most ``RECENTRE_CLIP`` prior standard deviations from the
-nominal one). Both centres weigh the same data, so the second reading is one more solve of
-the same normal equations with the prior's term moved,
+nominal one). Both centres weigh the same data, so the second reading is a solve of the
+same normal equations with the prior's term moved,
 :math:`I^{-1}(v + R(p_c - p_0))`:
 
 * :attr:`EffectivenessEstimator.k_hat`, the reported :math:`\hat K_\tau` (status, metrics,
@@ -221,12 +221,11 @@ class EffectivenessEstimator:
         lam = self._lambda
         self._info = lam * self._info + np.outer(phi, phi) + (1.0 - lam) * self._prior
         self._vec = lam * self._vec + phi * f[4] + (1.0 - lam) * (self._prior @ self._p0)
-        if self._shift.any():       # both readings from one factorisation
-            both = np.linalg.solve(self._info, np.column_stack(
-                (self._vec, self._vec + self._shift)))
-            self.p, self.p_reported = both[:, 0], both[:, 1]
-        else:
-            self.p = self.p_reported = np.linalg.solve(self._info, self._vec)
+        self.p = np.linalg.solve(self._info, self._vec)
+        # a solve of its own: one with both right-hand sides differs in the last bits, and
+        # the detector's reading stays exactly what it was before re-centring existed
+        self.p_reported = (np.linalg.solve(self._info, self._vec + self._shift)
+                           if self._shift.any() else self.p)
         return self.k_hat
 
 

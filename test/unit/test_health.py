@@ -107,10 +107,14 @@ def test_recentring_moves_only_the_reported_reading_at_most_its_clip_and_is_resu
     assert resumed.k_hat == resumed.detection_k_hat
 
 
-def test_the_two_readings_are_one_before_recentring():
-    history = closed_loop(6.0, fault_at=3.0, k_after=0.6, gravity_load=5.0, plant_coulomb=3.0,
-                          readings=True)
-    assert all(k == d for _, k, _, d in history)
+def test_the_two_readings_are_one_before_recentring_and_the_detectors_never_moves():
+    kwargs = dict(fault_at=6.0, k_after=0.6, gravity_load=5.0, plant_coulomb=3.0,
+                  readings=True)
+    plain = closed_loop(9.0, **kwargs)
+    assert all(k == d for _, k, _, d in plain)
+    recentred = closed_loop(9.0, recentre_at=4.0, **kwargs)
+    assert [d for *_, d in recentred] == [d for *_, d in plain]      # bit for bit
+    assert any(k != d for t, k, _, d in recentred if 4.0 < t < 6.0)
 
 
 def test_pure_inertia_load_leaves_k_tau_to_the_prior():
