@@ -47,24 +47,23 @@ change the detector misses.
 **Two readings of one fit.** The prior's centre is the nominal model, and a module placed in
 a chain its data sheet does not describe (friction, the rotor coupling of eq. 7 that
 correlates with its own motion) reads a healthy actuator low, by the share of the mismatch
-that lies along the command's direction (the tip of the 2-module chain 0.85), and a fault
-lower still. Self-commissioning (``detector.threshold: auto``) assumes a healthy actuator
-for its thresholds; half-way through its window :meth:`EffectivenessEstimator.
-recentre_on_healthy` also takes the fit with :math:`K_\tau = 1` as a second prior centre
-for every other parameter (at most ``RECENTRE_CLIP`` prior standard deviations from the
-nominal one). Both centres weigh the same data, so the second reading is a solve of the
-same normal equations with the prior's term moved,
-:math:`I^{-1}(v + R(p_c - p_0))`:
+that lies along the command's direction, and a fault lower still. Self-commissioning
+(``detector.threshold: auto``) assumes a healthy actuator for its thresholds; half-way
+through its window :meth:`EffectivenessEstimator.recentre_on_healthy` also takes the fit
+with :math:`K_\tau = 1` as a second prior centre for every other parameter (at most
+``RECENTRE_CLIP`` prior standard deviations from the nominal one). Both centres weigh the
+same data, so the second reading is a solve of the same normal equations with the prior's
+term moved, :math:`I^{-1}(v + R(p_c - p_0))`:
 
 * :attr:`EffectivenessEstimator.k_hat`, the reported :math:`\hat K_\tau` (status, metrics,
   state), is the re-centred reading: the weak directions of the fit resolve toward the
   module's own healthy data instead of the data sheet;
 * :attr:`EffectivenessEstimator.detection_k_hat`, the nominal-centred reading, is what the
   detector's K_tau channel, its commissioning guard and the isolation judge, so their
-  thresholds and rules keep what was measured on them. Judged on the re-centred reading
-  (README, Thresholds), a Section V base going limp moved the middle module's estimate by
-  0.10 at 200 Hz, onto a threshold 0.1 below its healthy reading, and a step of 0.12
-  instead delayed Section V's mild faults (up to 1.8 s at 200 Hz, against 0.2 s).
+  thresholds and rules keep what was measured on them. Judged on the re-centred reading, a
+  Section V base going limp moved the middle module's estimate onto a threshold
+  ``commissioning_k_step`` below its healthy reading, and a larger step delayed Section V's
+  mild faults by up to seconds (README, Choices, Health K_tau).
 
 Before re-centring (a calibrated module never re-centres, nor one that raised a flag before
 its window's half) the two readings are the same. What re-centring cannot remove: a change
