@@ -167,12 +167,18 @@ class EnvelopeLearner:
     def done(self) -> bool:
         return self.motion_time >= self.duration
 
+    @property
+    def second_half(self) -> bool:
+        """In the window's second half: the K_tau threshold is learned from here on (the
+        estimate's start transient is over), and the estimator re-centred (core/module.py)."""
+        return self.motion_time >= 0.5 * self.duration
+
     def add(self, dt: float, residual: float, q_e: float, qdot: float, z: float,
             k_hat: float) -> bool:
         """One armed sample; True when the window is complete."""
         self.residual.add(residual, z)
         self.tracking.add(q_e, z)
-        if self.motion_time >= 0.5 * self.duration and k_hat < self.k_low:
+        if self.second_half and k_hat < self.k_low:
             self.k_low = k_hat
         if abs(qdot) >= self.motion_speed:
             self.motion_time += dt

@@ -217,8 +217,7 @@ class JointModuleCore:
         learner = self.detector.learner
         if learner is None:
             return
-        due = learner.motion_time >= 0.5 * learner.duration
-        if not due:
+        if not learner.second_half:
             self._health_recentred = False      # a restarted window: due again
         elif not (self._health_recentred or self._fault or self.isolation.detections):
             self.health.recentre_on_healthy()
